@@ -7,6 +7,12 @@ package's interpolation, table loading or damage masks is shared with the refere
 Random alpha, beta, rate hats and surfaces over cases 0, 1, 2, 4, 5, 6, well beyond the
 breakpoints (extrapolation of the undamaged tables, clipping of the damage and damaged-path rate
 tables). Also the terms aero.py leaves out, checked to be zero in the paper's configuration.
+
+Then the whole force and moment about the CG at random states ("Mass, engines, equations of
+motion"): air data and the 1976 atmosphere, NASA's knot factor in the rate hats
+(2 * 1.689 * tas_kt, tas_kt = 0.592487 V), the coefficients above, mass and CG of the case from
+airframe.json, the engines' thrust polynomial, ram drag, thrust lines and the gyroscopic moment
+omega x H, all written here from the README's formulas.
 """
 
 from __future__ import annotations
@@ -16,12 +22,13 @@ import json
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.interpolate import RegularGridInterpolator
 
 import hafc_jax
-from hafc_jax.aircraft import load_gtm
+from hafc_jax.aircraft import Controls, GTMState, forces_and_moments, load_gtm
 from hafc_jax.aircraft.aero import aero_coefficients
 
 DATA = Path(hafc_jax.__file__).resolve().parent / "data" / "gtm_t2"
@@ -214,3 +221,127 @@ def test_reference_reproduces_a_hand_computed_basic_coefficient():
     a, b = z["C6_bas.alpha"][i], z["C6_bas.beta"][j]
     got = _table("C6_bas", ("alpha", "beta"))(np.array([[a, b]]))[0]
     np.testing.assert_array_equal(got, z["C6_bas.data"][i, j])
+
+
+# ---- whole force and moment about the CG (README: "Mass, engines, equations of motion") ----
+
+G = 32.17405
+RPM_POLY = [3.3035538475e-5, -8.354385314499e-3, 1.191126728328792, 31.518959847101669]
+KNOT_FACTOR = 1.689 * 0.592487  # NASA's 2 * 1.689 * tas_kt with tas_kt = 0.592487 V
+H_PER_RPM_PCT = (np.pi * (0.75 / 12) ** 4 / 32) * (6.25 / 12) * 15.2 * (2 * np.pi / 60) * 1230
+
+
+def _frame():
+    return json.loads((DATA / "airframe.json").read_text())
+
+
+def _cg(case: int) -> np.ndarray:
+    f = _frame()
+    cg0 = np.asarray(f["cg_ft"])
+    if case == 0:
+        return cg0
+    c = f["damage_cases"][str(case)]
+    w = f["weight_lbf"] + c["dweight_lbf"]
+    return f["weight_lbf"] * cg0 / w + np.asarray(c["dcg_ft"])
+
+
+def _thrust_lines() -> np.ndarray:
+    eng = _frame()["engines"]
+    lines = []
+    for side in ("left", "right"):
+        _, t, s = np.deg2rad(eng[f"{side}_angles_deg"])
+        lines.append([np.cos(t) * np.cos(s), np.sin(s), -np.sin(t) * np.cos(s)])
+    return np.array(lines)
+
+
+def reference_force_moment(uvw, pqr, altitude, surfaces, throttle, case, knots=True, gyro=True):
+    """(force (n, 3), moment (n, 3)) about the CG, lbf and ft lbf, by the README."""
+    f = _frame()
+    u, v, w = uvw.T
+    V = np.sqrt(u * u + v * v + w * w)
+    alpha, beta = np.arctan2(w, u), np.arcsin(v / V)
+    temp = 518.67 - 0.0035662 * altitude
+    pressure = 2116.22 * (temp / 518.67) ** 5.2559
+    rho = pressure / (1716.559 * temp)
+    qbar = 0.5 * rho * V * V
+    b, c, area = f["span_ft"], f["mean_chord_ft"], f["wing_area_ft2"]
+    denominator = 2.0 * (KNOT_FACTOR if knots else 1.0) * V
+    hats = pqr * np.array([b, c, b]) / denominator[:, None]
+    c6 = reference(alpha, beta, hats, surfaces, case)
+    force = (qbar * area)[:, None] * c6[:, :3]
+    cg = _cg(case)
+    arm = np.asarray(f["moment_reference_ft"]) - cg
+    moment = (qbar * area)[:, None] * np.array([b, c, b]) * c6[:, 3:] + np.cross(arm, force)
+    eng = f["engines"]
+    lines = _thrust_lines()
+    for k, side in enumerate(("left", "right")):
+        rpm = np.polyval(RPM_POLY, throttle[:, k])
+        thrust = (pressure / 2116.22) * (1.4847593013e-5 * rpm**3 + 0.412662356277121)
+        thrust = np.maximum(0.0, thrust - eng["ram_drag_coef"] * qbar * area)
+        fk = thrust[:, None] * lines[k]
+        force = force + fk
+        moment = moment + np.cross(np.asarray(eng[f"{side}_position_ft"]) - cg, fk)
+        if gyro:
+            h = (H_PER_RPM_PCT * rpm)[:, None] * lines[k]
+            moment = moment + np.cross(pqr, h)
+    return force, moment
+
+
+@functools.cache
+def _package_force_moment():
+    gtm = load_gtm()
+
+    def one(uvw, pqr, alt, surfaces, throttle, k, on):
+        state = GTMState(uvw, pqr, jnp.array([0.1, 0.05, 0.0]), jnp.stack([0.0, 0.0, -alt]))
+        fm = forces_and_moments(gtm, state, Controls(surfaces, throttle), k, on)
+        return fm.force, fm.moment
+
+    return jax.jit(jax.vmap(one, in_axes=(0, 0, 0, 0, 0, None, None)))
+
+
+def _states(seed: int, n: int = 48):
+    """Random flight states around the envelope: 60..160 ft/s, alpha -5..20 deg, beta +-10 deg,
+    rates up to 1.5 rad/s, 0..5000 ft, surfaces +-20 deg, throttle 10..90% per engine."""
+    rng = np.random.default_rng(seed)
+    V = rng.uniform(60.0, 160.0, n)
+    alpha, beta = np.deg2rad(rng.uniform(-5, 20, n)), np.deg2rad(rng.uniform(-10, 10, n))
+    uvw = V[:, None] * np.stack(
+        [np.cos(alpha) * np.cos(beta), np.sin(beta), np.sin(alpha) * np.cos(beta)], 1
+    )
+    pqr = rng.uniform(-1.5, 1.5, (n, 3))
+    altitude = rng.uniform(0.0, 5000.0, n)
+    surfaces = np.deg2rad(rng.uniform(-20.0, 20.0, (n, 3)))
+    throttle = rng.uniform(10.0, 90.0, (n, 2))
+    return uvw, pqr, altitude, surfaces, throttle
+
+
+@pytest.mark.parametrize("case", [0, 4])
+def test_force_and_moment_match_the_readme(case):
+    args = _states(200 + case)
+    force_ref, moment_ref = reference_force_moment(*args, case)
+    force, moment = (np.asarray(x) for x in _package_force_moment()(*args, case, float(case > 0)))
+    np.testing.assert_allclose(force, force_ref, rtol=1e-11, atol=1e-10)
+    np.testing.assert_allclose(moment, moment_ref, rtol=1e-11, atol=1e-10)
+    # the test can tell: without the gyroscopic moment or without the knot factor the reference
+    # is off by far more than the tolerance above
+    for drop in ({"gyro": False}, {"knots": False}):
+        _, m = reference_force_moment(*args, case, **drop)
+        assert np.max(np.abs(m - moment)) > 1e-4, drop
+
+
+def test_engine_angular_momentum_by_hand():
+    # README: h = (pi (0.75/12)^4 / 32) (6.25/12) 15.2 (2 pi/60) rpm% 1230, about 0.106 slug
+    # ft^2/s per engine near trim; at the 75 kt trim throttle (33.07%) rpm% = 62.96.
+    rpm = np.polyval(RPM_POLY, 33.07)
+    assert rpm == pytest.approx(62.96, abs=0.01)
+    assert H_PER_RPM_PCT * rpm == pytest.approx(0.0961, abs=1e-4)
+    assert H_PER_RPM_PCT * np.polyval(RPM_POLY, 42.2) == pytest.approx(0.1059, abs=1e-4)
+    # omega x H at pure yaw rate r: pitching moment r * H_x, rolling moment -r * H_y (small)
+    args = _states(3, 2)
+    uvw, _, altitude, surfaces, throttle = args
+    r = np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.5]])
+    _, with_gyro = reference_force_moment(uvw, r, altitude, surfaces, throttle, 0)
+    _, without = reference_force_moment(uvw, r, altitude, surfaces, throttle, 0, gyro=False)
+    lines = _thrust_lines()
+    hx = sum(H_PER_RPM_PCT * np.polyval(RPM_POLY, throttle[:, k]) * lines[k, 0] for k in (0, 1))
+    np.testing.assert_allclose((with_gyro - without)[:, 1], 0.5 * hx, rtol=1e-12)

@@ -169,3 +169,14 @@ def test_plant_measure(gtm, state, controls, deriv):
     np.testing.assert_allclose(np.asarray(m.omega_dot), np.asarray(xd.pqr), rtol=1e-10)
     assert float(m.throttle) == pytest.approx(0.335)
     assert plant.init(params) is state
+
+
+def test_vendored_readme_is_the_shared_data_readme():
+    # hafc_jax/data/gtm_t2/README.md is a verbatim copy of the project's shared data README
+    # (PROVENANCE.md); where the shared folder is present, the two must not drift apart.
+    from pathlib import Path
+
+    shared = Path(__file__).resolve().parents[2] / "shared" / "data" / "gtm_t2" / "README.md"
+    if not shared.exists():
+        pytest.skip("no shared data folder beside the checkout")
+    assert (DATA_DIR / "README.md").read_text() == shared.read_text()

@@ -30,6 +30,11 @@ LATERAL = (False, True, False, True, False, True)  # CY, Cl, Cn
 ELEVATOR_ARMS = (-0.07, -0.03, 0.03, 0.07)  # LOB, LIB, RIB, ROB (fraction of span)
 LON_IDX = (0, 2, 4)  # CX, CZ, Cm
 LAT_IDX = (1, 3, 5)  # CY, Cl, Cn
+# NASA normalises the rates with the airspeed in knots: 2 * 1.689 * tas_kt, tas_kt = 0.592487 V
+# (ft/s), i.e. 2 V * 1.000711 (its two conversion constants are not exact reciprocals).
+KNOTS_TO_FPS_NASA = 1.689
+FPS_TO_KNOTS_NASA = 0.592487
+RATE_NORMALISATION_FACTOR = KNOTS_TO_FPS_NASA * FPS_TO_KNOTS_NASA
 
 
 def _embed(c3: Array, idx: tuple[int, int, int]) -> Array:
@@ -104,7 +109,8 @@ def aero_coefficients(
 ) -> Array:
     """C6 = [CX, CY, CZ, Cl, Cm, Cn] about the moment reference point.
 
-    alpha, beta: rad. rate_hats: (3,) [p b/2V, q cbar/2V, r b/2V]. surfaces: (3,) rad
+    alpha, beta: rad. rate_hats: (3,) [p b/2V', q cbar/2V', r b/2V'] (V' = V *
+    RATE_NORMALISATION_FACTOR, NASA's knot round trip; see aero_force_moment). surfaces: (3,) rad
     [aileron, elevator, rudder]; aileron positive = right aileron trailing edge down, left up.
     damage_case: int 0..6; damage_on: float in [0, 1].
     """
@@ -147,10 +153,13 @@ def aero_force_moment(
     damage_case: Array,
     damage_on: Array,
 ) -> tuple[Array, Array]:
-    """Body-axis aerodynamic force (3,) lbf and moment about the CG (3,) ft lbf."""
+    """Body-axis aerodynamic force (3,) lbf and moment about the CG (3,) ft lbf.
+
+    Rate hats as NASA forms them: p_hat = p b / (2 * 1.689 * tas_kt), tas_kt = 0.592487 V,
+    i.e. p b / (2 V * 1.000711), likewise q_hat (cbar) and r_hat (b)."""
     frame = gtm.airframe
     lengths = jnp.stack([frame.span, frame.chord, frame.span])
-    rate_hats = pqr * lengths / (2.0 * V)
+    rate_hats = pqr * lengths / (2.0 * RATE_NORMALISATION_FACTOR * V)
     c6 = aero_coefficients(gtm, alpha, beta, rate_hats, surfaces, damage_case, damage_on)
     qs = qbar * frame.wing_area
     force = qs * c6[:3]

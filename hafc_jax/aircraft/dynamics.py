@@ -7,7 +7,7 @@ from typing import NamedTuple
 from jax import Array
 
 from .aero import aero_force_moment
-from .engines import engine_force_moment
+from .engines import engine_force_moment, engine_gyroscopic_moment
 from .mass import mass_properties
 from .rigid_body import rigid_body_derivative
 from .state import Controls, GTMState, air_data
@@ -16,7 +16,7 @@ from .tables import GTMModel
 
 class ForcesMoments(NamedTuple):
     force: Array  # (3,) body axes, lbf, aerodynamic + thrust (no gravity)
-    moment: Array  # (3,) about the CG, ft lbf
+    moment: Array  # (3,) about the CG, ft lbf, aerodynamic + thrust + engine gyroscopic
 
 
 def forces_and_moments(
@@ -37,7 +37,8 @@ def forces_and_moments(
         damage_on,
     )
     ft, mt = engine_force_moment(controls.throttle_pct, air.pressure, air.qbar, mp.cg, gtm.airframe)
-    return ForcesMoments(fa + ft, ma + mt)
+    mg = engine_gyroscopic_moment(state.pqr, controls.throttle_pct, gtm.airframe)
+    return ForcesMoments(fa + ft, ma + mt + mg)
 
 
 def state_derivative(
