@@ -204,7 +204,8 @@ MEMORY_SCRIPT = textwrap.dedent(
                       'seed = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]\\n' % (n // 10))
     cfg = FakeConfig(n_time=50)
     base = fake_default_params()
-    warm = loads_spec('name = "w"\\nbase = "x"\\n[grid]\\ngamma = [0, 1]\\n')
+    # a warm-up of the same batch size (2000; a batch is clamped to the grid's size)
+    warm = loads_spec('name = "w"\\nbase = "x"\\n[grid]\\ngamma = {{linspace = [0, 1, 2000]}}\\n')
     run_sweep(warm, out + ".warm", config=cfg, base_params=base,
               simulate_batch=fake_simulate_batch, batch_size=2000, progress=False)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss

@@ -114,6 +114,35 @@ def sweep_config(res) -> dict:
     }
 
 
+def _check_can_write(path) -> None:
+    """The file can take the analysis group: writable, no live sweep writing it, not left open
+    by a killed one (resume that first)."""
+    from hafc_jax.cli.main import UserError
+    from hafc_jax.io import probe_writer
+    from hafc_jax.io.superblock import SuperblockError, read_superblock
+    from hafc_jax.sweep.budget import BudgetError, check_writable
+
+    try:
+        check_writable(path, must_exist=True)
+    except BudgetError as exc:
+        raise UserError(str(exc)) from None
+    live = probe_writer(path)
+    if live is not None:
+        raise UserError(
+            f"{path} is being written by a running sweep ({live.describe()}); analyse it when "
+            "the sweep has finished"
+        )
+    try:
+        left_open = read_superblock(path).open_for_writing
+    except (SuperblockError, OSError):
+        left_open = False
+    if left_open:
+        raise UserError(
+            f"{path} was left open by a sweep that was killed; finish it with `hafc sweep SPEC "
+            f"-o {path} --resume` first, then analyse it"
+        )
+
+
 def analyze_file(path, gamma_mode: str | None = None) -> dict:
     """Run the analysis for the file and store it; returns a summary dict."""
     import numpy as np
@@ -149,6 +178,7 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
             status = res.metric("status")[rows] if "status" in res.metric_names else None
     except ResultsFileError as exc:
         raise UserError(str(exc)) from None
+    _check_can_write(path)  # before the analysis runs, not after
     learn = learning_inputs(params, law)
     kp = np.asarray(cfg["kp"])[None, :]
     ki = np.asarray(cfg["ki"])[None, :]

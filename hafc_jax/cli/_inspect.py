@@ -27,6 +27,8 @@ def _fmt(v) -> str:
 
 def summary(res, n: int = 5) -> str:
     lines = [f"file: {res.path}", f"sweep: {res.attr('name')}  {res.attr('description') or ''}"]
+    if getattr(res, "writer", None):
+        lines.append(f"writer: {res.writer}")
     lines.append(
         f"code: hafc-jax {res.attr('hafc_jax_version')} (git {str(res.attr('git_commit'))[:10]}"
         f"{', dirty' if res.attr('git_dirty') == 'yes' else ''}), jax {res.attr('jax_version')}, "

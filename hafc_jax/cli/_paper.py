@@ -79,6 +79,13 @@ def run(args) -> int:
         check_output_dir(out_dir)  # before any sweep runs
     except OutputPathError as exc:
         raise UserError(f"--out: {exc}") from None
+    from hafc_jax.sweep.budget import check_writable
+
+    try:  # the results directory too, before any plant is built
+        for path in specs:
+            check_writable(res_dir / f"{path.stem}.h5")
+    except SpecError as exc:
+        raise UserError(f"--results-dir: {exc}") from None
     written = []
     first_config = None
     for path in specs:

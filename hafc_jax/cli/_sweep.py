@@ -30,6 +30,20 @@ def add_parser(subparsers) -> None:
         help="override a base-config key (value parsed as TOML); repeatable",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--memory-cap",
+        default=None,
+        metavar="SIZE",
+        help="most memory the sweep's data may take, e.g. 2GiB (default: $HAFC_MEMORY_CAP, "
+        "else half the available memory); checked before anything runs",
+    )
+    p.add_argument(
+        "--max-file-size",
+        default=None,
+        metavar="SIZE",
+        help="most bytes the results file may take (default: $HAFC_MAX_FILE_SIZE, else the "
+        "free disk space)",
+    )
     p.set_defaults(func=run)
 
 
@@ -43,6 +57,18 @@ def parse_sets(items: list[str]) -> dict:
         return parse_overrides(items)
     except ConfigError as exc:
         raise UserError(f"--set expects KEY=VALUE: {exc}") from None
+
+
+def _load(path, load_spec):
+    """load_spec, with a file that is not text (binary, not UTF-8) as a one-line error."""
+    from hafc_jax.sweep import SpecError
+
+    try:
+        return load_spec(path)
+    except UnicodeDecodeError:
+        raise SpecError(f"{path} is not a text (UTF-8) TOML file") from None
+    except IsADirectoryError:
+        raise SpecError(f"sweep spec {path} is a directory") from None
 
 
 def parse_batch_size(raw):
@@ -61,9 +87,10 @@ def parse_batch_size(raw):
 
 def run(args) -> int:
     from hafc_jax.cli.main import UserError
-    from hafc_jax.io import ResultsFileError
-    from hafc_jax.sweep import DEFAULT_OUTPUT, SpecError, default_spec, load_spec, run_sweep
+    from hafc_jax.io import ResultsFileError, probe_writer
+    from hafc_jax.sweep import DEFAULT_OUTPUT, SpecError, budget, default_spec, load_spec, run_sweep
     from hafc_jax.sweep.backend import closed_loop_backend, prepare
+    from hafc_jax.sweep.grid import expand
 
     if args.resume and args.overwrite:
         raise UserError("--resume and --overwrite exclude each other")
@@ -71,7 +98,7 @@ def run(args) -> int:
     sets = parse_sets(args.sets)
     try:
         if args.spec:
-            spec = load_spec(args.spec)
+            spec = _load(args.spec, load_spec)
             out = Path(args.output or f"out/{spec.name}.h5")
         else:
             spec = default_spec()
@@ -81,6 +108,18 @@ def run(args) -> int:
             raise UserError(
                 f"{out} exists; pass --resume to continue it or --overwrite to replace it"
             )
+        # Before the closed loop is loaded or anything built: the output path and the grid's
+        # size against the memory cap (run_sweep checks them again, and the rest).
+        budget.check_writable(out)
+        live = probe_writer(out) if out.exists() else None
+        if live is not None:  # refused at once, not after the build (run_sweep's lock decides)
+            raise UserError(
+                f"{out} is being written by a running sweep ({live.describe()}); nothing was "
+                "changed. Wait for it to finish or stop it first"
+            )
+        cap = budget.memory_cap(args.memory_cap)
+        file_cap = budget.file_cap(out, args.max_file_size)
+        budget.check_grid_size(expand(spec).shape, cap)
         config, params, sim, base = closed_loop_backend(spec, args.spec)
         report = run_sweep(
             spec,
@@ -94,6 +133,8 @@ def run(args) -> int:
             progress=not args.no_progress,
             extra_attrs={"config_path": str(base)},
             prepare=prepare(config),
+            memory_cap=cap,
+            file_cap=file_cap,
         )
     except (SpecError, ResultsFileError) as exc:
         raise UserError(str(exc)) from None
@@ -103,6 +144,12 @@ def run(args) -> int:
             file=sys.stderr,
         )
         raise
+    if report.recovered:
+        print(
+            f"hafc sweep: {out} was left open by a writer that was killed ({report.recovered}); "
+            "its flags were cleared and the sweep resumed",
+            file=sys.stderr,
+        )
     rate = report.combos_per_s
     rate_txt = f"{rate:.1f} combos/s after compile" if rate == rate else "one chunk"
     print(

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 # Sub-command modules, in the order `hafc --help` lists them.
@@ -52,16 +53,34 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not at exit
+        return code
+    except BrokenPipeError:
+        # `hafc inspect f.h5 | head`: the reader has gone; stop quietly (128 + SIGPIPE, as a
+        # command killed by the signal reports) and keep Python's exit flush from failing.
+        _silence_stdout()
+        return 141
     except UserError as exc:
         print(f"hafc {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
         print(f"hafc {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a path under a regular file, a full disk, an I/O error: one line
+        print(f"hafc {args.command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"hafc {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _silence_stdout() -> None:
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # no real stdout (captured): nothing to silence
+        pass
 
 
 if __name__ == "__main__":

@@ -18,7 +18,14 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .hdf5 import SCHEMA, ResultsFileError
+from .hdf5 import (
+    SCHEMA,
+    ResultsFileError,
+    _open_for_reading,
+    _superblock,
+    _take_lock,
+    _truncated_message,
+)
 
 GROUP = "analysis"
 TMP_GROUP = "analysis_tmp"
@@ -52,57 +59,75 @@ def write_analysis(
     """
     path = Path(path)
     rows = np.asarray(rows, np.int64)
+    lock = _take_lock(path)  # a running sweep's file is not written beside it
     try:
-        f = h5py.File(path, "a")
-    except OSError as exc:
-        raise ResultsFileError(f"cannot open {path} for writing: {exc}") from None
-    with f:
-        if f.attrs.get("schema") != SCHEMA:
-            raise ResultsFileError(f"{path} is not a hafc-jax sweep file")
-        n = int(f["combination"].shape[0])
-        if TMP_GROUP in f:
-            del f[TMP_GROUP]
-        g = f.create_group(TMP_GROUP)
-        scales = {}
-        for name, data in (
-            ("combination", np.arange(n, dtype=np.int64)),
-            ("rate", np.array(["p", "q", "r"], dtype=object)),
-            ("root", np.arange(3, dtype=np.int64)),
-            ("coef", np.arange(4, dtype=np.int64)),
-        ):
-            kw = {"dtype": h5py.string_dtype()} if data.dtype == object else {}
-            ds = g.create_dataset(name, data=data, **kw)
-            ds.make_scale(name)
-            scales[name] = ds
-        scales["coef"].attrs["long_name"] = "polynomial coefficient, highest power first"
-        scales["root"].attrs["long_name"] = "root number (exact roots, companion matrix)"
-        for name, arr in fields.items():
-            arr = np.asarray(arr)
-            if arr.dtype == bool:
-                arr = arr.astype(np.int8)
-            if np.iscomplexobj(arr):
-                raise ValueError(f"analysis field {name!r} is complex; store real/imag parts")
-            full = np.full((n, *arr.shape[1:]), _fill(arr.dtype), dtype=arr.dtype)
-            full[rows] = arr
-            ds = g.create_dataset(name, data=full)
-            for i, d in enumerate(_dims(name, full)):
-                ds.dims[i].attach_scale(scales[d])
-            for k, v in field_attrs.get(name, {}).items():
-                ds.attrs[k] = v
-        g.attrs["schema"] = ANALYSIS_SCHEMA
-        g.attrs["analysed_combinations"] = int(rows.size)
-        for k, v in group_attrs.items():
-            g.attrs[k] = v
-        f.flush()
-        if GROUP in f:
-            del f[GROUP]
-        f.move(TMP_GROUP, GROUP)
-        f.flush()
+        sb = _superblock(path)
+        if sb.truncated:
+            raise ResultsFileError(_truncated_message(path, sb))
+        if sb.open_for_writing:
+            raise ResultsFileError(
+                f"{path} was left open by a sweep that was killed; finish it with `hafc sweep "
+                f"SPEC -o {path} --resume` first, then analyse it"
+            )
+        try:
+            f = h5py.File(path, "a")
+        except OSError as exc:
+            raise ResultsFileError(
+                f"cannot open {path} for writing: {' '.join(str(exc).split())}"
+            ) from None
+        with f:
+            _write(f, path, rows, fields, field_attrs, group_attrs)
+    finally:
+        lock.release()
+
+
+def _write(f, path, rows, fields, field_attrs, group_attrs) -> None:
+    if f.attrs.get("schema") != SCHEMA:
+        raise ResultsFileError(f"{path} is not a hafc-jax sweep file")
+    n = int(f["combination"].shape[0])
+    if TMP_GROUP in f:
+        del f[TMP_GROUP]
+    g = f.create_group(TMP_GROUP)
+    scales = {}
+    for name, data in (
+        ("combination", np.arange(n, dtype=np.int64)),
+        ("rate", np.array(["p", "q", "r"], dtype=object)),
+        ("root", np.arange(3, dtype=np.int64)),
+        ("coef", np.arange(4, dtype=np.int64)),
+    ):
+        kw = {"dtype": h5py.string_dtype()} if data.dtype == object else {}
+        ds = g.create_dataset(name, data=data, **kw)
+        ds.make_scale(name)
+        scales[name] = ds
+    scales["coef"].attrs["long_name"] = "polynomial coefficient, highest power first"
+    scales["root"].attrs["long_name"] = "root number (exact roots, companion matrix)"
+    for name, arr in fields.items():
+        arr = np.asarray(arr)
+        if arr.dtype == bool:
+            arr = arr.astype(np.int8)
+        if np.iscomplexobj(arr):
+            raise ValueError(f"analysis field {name!r} is complex; store real/imag parts")
+        full = np.full((n, *arr.shape[1:]), _fill(arr.dtype), dtype=arr.dtype)
+        full[rows] = arr
+        ds = g.create_dataset(name, data=full)
+        for i, d in enumerate(_dims(name, full)):
+            ds.dims[i].attach_scale(scales[d])
+        for k, v in field_attrs.get(name, {}).items():
+            ds.attrs[k] = v
+    g.attrs["schema"] = ANALYSIS_SCHEMA
+    g.attrs["analysed_combinations"] = int(rows.size)
+    for k, v in group_attrs.items():
+        g.attrs[k] = v
+    f.flush()
+    if GROUP in f:
+        del f[GROUP]
+    f.move(TMP_GROUP, GROUP)
+    f.flush()
 
 
 def read_analysis(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, object]]:
     """``(fields, group_attrs)`` of the file's ``analysis`` group (scales left out)."""
-    with h5py.File(path, "r") as f:
+    with _open_for_reading(path) as f:
         if GROUP not in f:
             raise ResultsFileError(f"{path} has no analysis group; run `hafc analyze {path}`")
         g = f[GROUP]

@@ -18,6 +18,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .lock import LockedError, WriterLock, live_writer, read_holder
+from .superblock import SuperblockError, clear_status_flags, read_superblock
+
 SCHEMA = "hafc-jax-sweep/1"
 HISTORY_PREFIX = "history_"
 PARAM_PREFIX = "param_"
@@ -249,12 +252,21 @@ def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size:
 class SweepWriter:
     """Writes chunks into a results file created at full size (see module docstring)."""
 
-    def __init__(self, f: h5py.File):
+    def __init__(self, f: h5py.File, lock: WriterLock | None = None, recovered=None):
         # Single-writer/multiple-reader mode: every dataset exists at full size already, so the
         # writer only writes data, and `hafc inspect`/`plot` can read a sweep that is running.
-        f.swmr_mode = True
+        self._lock = lock
+        try:
+            f.swmr_mode = True
+            self._time_set = "time" not in f or bool(np.isfinite(f["time"][...]).all())
+        except BaseException:
+            f.close()
+            if lock is not None:
+                lock.release()
+            raise
         self._f = f
-        self._time_set = "time" not in f or bool(np.isfinite(f["time"][...]).all())
+        # the dead writer whose file this one took over (its flags cleared), else None
+        self.recovered = recovered
 
     @classmethod
     def create(
@@ -272,24 +284,53 @@ class SweepWriter:
                 f"{path} exists; pass --resume to continue it or --overwrite to replace it"
             )
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".partial")
-        _create(tmp, layout, attrs, batch_size)
-        os.replace(tmp, path)  # the file appears complete or not at all
-        return cls(_open_for_writing(path))
+        lock = _take_lock(path)  # a live writer's file is never replaced, not even by --overwrite
+        try:
+            tmp = path.with_name(path.name + ".partial")
+            try:
+                _create(tmp, layout, attrs, batch_size)
+            except BaseException:
+                tmp.unlink(missing_ok=True)
+                raise
+            os.replace(tmp, path)  # the file appears complete or not at all
+            f = _open_for_writing(path)
+        except BaseException:
+            lock.release()
+            raise
+        return cls(f, lock)
 
     @classmethod
     def resume(cls, path: str | Path, spec_hash: str) -> SweepWriter:
         """Open an existing file for resuming; refuse (touching nothing) if it is not ours or
         was made by a different spec/config."""
         path = Path(path)
-        stored = read_attr(path, "spec_hash")
-        if stored != spec_hash:
-            raise ResultsFileError(
-                f"{path} was written by a different sweep spec or base config (spec hash "
-                f"{str(stored)[:12]} != {spec_hash[:12]}); nothing was changed. Use --overwrite "
-                "to start again or another -o"
-            )
-        return cls(_open_for_writing(path))
+        lock = _take_lock(path)
+        try:
+            sb = _superblock(path)
+            if sb.truncated:
+                raise ResultsFileError(_truncated_message(path, sb) + "; it cannot be resumed")
+            stored = read_attr(path, "spec_hash")
+            if stored != spec_hash:
+                raise ResultsFileError(
+                    f"{path} was written by a different sweep spec or base config (spec hash "
+                    f"{str(stored)[:12]} != {spec_hash[:12]}); nothing was changed. Use "
+                    "--overwrite to start again or another -o"
+                )
+            recovered = None
+            if sb.open_for_writing:
+                # We hold the lock, so the writer that left the flags set is dead (killed):
+                # clear them, as h5clear -s would, and carry on where it stopped.
+                recovered = lock.previous or read_holder(path)
+                try:
+                    clear_status_flags(path)
+                except SuperblockError as exc:
+                    raise ResultsFileError(f"{path} cannot be repaired: {exc}") from None
+                recovered = recovered or "an unknown writer"
+            f = _open_for_writing(path)
+        except BaseException:
+            lock.release()
+            raise
+        return cls(f, lock, recovered)
 
     @property
     def done(self) -> np.ndarray:
@@ -328,8 +369,12 @@ class SweepWriter:
         f.flush()
 
     def close(self) -> None:
-        if self._f.id.valid:
-            self._f.close()
+        try:
+            if self._f.id.valid:
+                self._f.close()
+        finally:
+            if self._lock is not None:
+                self._lock.release()
 
     def __enter__(self):
         return self
@@ -338,24 +383,58 @@ class SweepWriter:
         self.close()
 
 
+def _take_lock(path: Path) -> WriterLock:
+    try:
+        return WriterLock(path).acquire()
+    except LockedError as exc:
+        raise ResultsFileError(str(exc)) from None
+    except OSError as exc:
+        raise ResultsFileError(f"cannot take the writer lock for {path}: {exc}") from None
+
+
+def _superblock(path: Path):
+    try:
+        return read_superblock(path)
+    except SuperblockError as exc:
+        raise ResultsFileError(f"cannot read {path} as HDF5: {exc}") from None
+    except OSError as exc:
+        raise ResultsFileError(f"cannot read {path}: {exc.strerror or exc}") from None
+
+
+def _truncated_message(path: Path, sb) -> str:
+    return (
+        f"{path} is truncated ({sb.file_size} bytes of the {sb.eof_address} its HDF5 header "
+        "promises: a copy or a disk that was cut short)"
+    )
+
+
 def _open_for_writing(path: Path) -> h5py.File:
     try:
         return h5py.File(path, "r+", libver="latest")
     except OSError as exc:
         raise ResultsFileError(
-            f"cannot open {path} for writing (is another sweep writing it?): {exc}"
+            f"cannot open {path} for writing: {' '.join(str(exc).split())}"
         ) from None
 
 
 def _open_for_reading(path: str | Path) -> h5py.File:
-    """Open read-only; a file a sweep is writing right now is read in SWMR mode."""
+    """Open read-only, after checking the superblock: a file that is shorter than its header
+    says is refused here (libhdf5's SWMR reader would retry its damaged metadata for minutes);
+    a file a sweep is writing, or whose writer was killed, is read in SWMR mode."""
+    path = Path(path)
+    sb = _superblock(path)
+    if not sb.checksum_ok:
+        raise ResultsFileError(f"{path} is damaged: its HDF5 superblock fails its checksum")
+    if sb.truncated:
+        raise ResultsFileError(_truncated_message(path, sb))
     try:
-        return h5py.File(path, "r")
-    except OSError as first:
-        try:
+        if sb.open_for_writing:
             return h5py.File(path, "r", libver="latest", swmr=True)
-        except OSError:
-            raise ResultsFileError(f"cannot read {path} as HDF5: {first}") from None
+        return h5py.File(path, "r")
+    except OSError as exc:
+        raise ResultsFileError(
+            f"cannot read {path} as HDF5: {' '.join(str(exc).split())}"
+        ) from None
 
 
 def read_attr(path: str | Path, name: str):
@@ -373,14 +452,17 @@ class Results:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         if not self.path.is_file():
-            raise ResultsFileError(f"results file not found: {self.path}")
+            what = "is not a regular file" if self.path.exists() else "not found"
+            raise ResultsFileError(f"results file {what}: {self.path}")
         self._f = _open_for_reading(self.path)
-        if self._f.attrs.get("schema") != SCHEMA:
+        try:
+            if self._f.attrs.get("schema") != SCHEMA:
+                raise ResultsFileError(f"{self.path} is not a hafc-jax sweep file")
+            self.grid, self.shape, self.n = _verify(self._f, self.path)
+        except BaseException:
             self._f.close()
-            raise ResultsFileError(f"{self.path} is not a hafc-jax sweep file")
-        self.grid = json.loads(self._f.attrs["grid_json"])
-        self.shape = tuple(int(g["size"]) for g in self.grid)
-        self.n = int(self._f["combination"].shape[0])
+            raise
+        self.writer = _writer_state(self.path)
 
     def __enter__(self):
         return self
@@ -399,7 +481,7 @@ class Results:
     def axes(self) -> dict[str, np.ndarray]:
         """Grid axis name -> its values along its dimension."""
         return {
-            a: self._f[a if len(g["axes"]) > 1 else g["dim"]][...]
+            a: _read(self._f, a if len(g["axes"]) > 1 else g["dim"], self.path)
             for g in self.grid
             for a in g["axes"]
         }
@@ -418,21 +500,21 @@ class Results:
 
     @property
     def done(self) -> np.ndarray:
-        return self._f["done"][...].astype(bool)
+        return _read(self._f, "done", self.path).astype(bool)
 
     @property
     def time(self) -> np.ndarray | None:
-        return self._f["time"][...] if "time" in self._f else None
+        return _read(self._f, "time", self.path) if "time" in self._f else None
 
     def param(self, name: str) -> np.ndarray:
-        return self._f[PARAM_PREFIX + name][...]
+        return _read(self._f, PARAM_PREFIX + name, self.path)
 
     def metric(self, name: str) -> np.ndarray:
         if name not in self._f or name not in self.metric_names:
             raise ResultsFileError(
                 f"no metric '{name}' in {self.path}; available: {', '.join(self.metric_names)}"
             )
-        return self._f[name][...]
+        return _read(self._f, name, self.path)
 
     def component_labels(self, name: str) -> list[str]:
         """Labels along a field's first trailing dimension (e.g. p, q, r)."""
@@ -454,8 +536,95 @@ class Results:
         combos = np.asarray(combos, dtype=np.int64).ravel()
         if len(combos) == 0:
             return np.empty((0, *self._f[key].shape[1:]), self._f[key].dtype)
+        if combos.min() < 0 or combos.max() >= self.n:
+            raise ResultsFileError(f"combination numbers must be in 0..{self.n - 1}")
         uniq, inverse = np.unique(combos, return_inverse=True)  # h5py wants increasing indices
-        return self._f[key][uniq][inverse]
+        return _read(self._f, key, self.path, uniq)[inverse]
 
     def values_at(self, combos) -> dict[str, np.ndarray]:
         return {a: self.param(a)[np.asarray(combos)] for a in self.axis_names}
+
+
+# Root attributes a reader needs (docs/hdf5.md, "Root attributes").
+REQUIRED_ATTRS = ("schema", "grid_json", "grid_dims", "grid_shape", "metric_names", "spec_hash")
+
+
+def _read(f: h5py.File, name: str, path: Path, sel=Ellipsis) -> np.ndarray:
+    """``f[name][sel]``, a damaged dataset (bad chunk, cut-off data) as one ResultsFileError."""
+    try:
+        return f[name][sel]
+    except (OSError, KeyError, ValueError) as exc:
+        raise ResultsFileError(
+            f"{path} is damaged: dataset '{name}' cannot be read ({' '.join(str(exc).split())})"
+        ) from None
+
+
+def _damaged(path: Path, what: str) -> ResultsFileError:
+    return ResultsFileError(
+        f"{path} is damaged or incomplete: {what}; it cannot be read or resumed (run the sweep "
+        "again with --overwrite)"
+    )
+
+
+def _verify(f: h5py.File, path: Path):
+    """Check before reading: required attributes and datasets, sizes against the grid, and the
+    done mask against the statuses. Returns (grid, shape, n); raises one ResultsFileError."""
+    for a in REQUIRED_ATTRS:
+        if a not in f.attrs:
+            raise _damaged(path, f"root attribute '{a}' is missing")
+    try:
+        grid = json.loads(f.attrs["grid_json"])
+        shape = tuple(int(g["size"]) for g in grid)
+        axes = [(str(g["dim"]), [str(a) for a in g["axes"]]) for g in grid]
+    except (TypeError, ValueError, KeyError) as exc:
+        raise _damaged(path, f"attribute 'grid_json' is not a grid ({exc})") from None
+    stored_shape = tuple(int(x) for x in np.atleast_1d(f.attrs["grid_shape"]))
+    if stored_shape != shape:
+        raise _damaged(path, f"grid_shape {stored_shape} disagrees with grid_json {shape}")
+    n = int(np.prod(shape, dtype=np.int64))
+    names = ["combination", "done"]
+    for dim, ax in axes:
+        names += [INDEX_PREFIX + dim] + [PARAM_PREFIX + a for a in ax]
+        names += [dim] if len(ax) == 1 else [dim, *ax]
+    metric_names = [str(m) for m in np.atleast_1d(f.attrs["metric_names"]) if m]
+    history_names = [str(h) for h in np.atleast_1d(f.attrs.get("history_names", [""])) if h]
+    names += metric_names + history_names
+    per_combination = set(names) - {dim for dim, _ in axes} - {a for _, ax in axes for a in ax}
+    for name in names:
+        if name not in f or not isinstance(f[name], h5py.Dataset):
+            raise _damaged(path, f"dataset '{name}' is missing")
+        if name in per_combination and (not f[name].shape or f[name].shape[0] != n):
+            raise _damaged(path, f"dataset '{name}' has shape {f[name].shape}, not ({n}, ...)")
+    done = _read(f, "done", path)
+    if done.size and done.max() > 1:
+        raise _damaged(path, "the done mask holds values other than 0 and 1")
+    if "status" in f and "status" in metric_names:
+        status = _read(f, "status", path)
+        bad = np.flatnonzero((done == 1) & (status < 0))
+        if len(bad):
+            intact = int((done == 1).sum()) - len(bad)
+            raise ResultsFileError(
+                f"{path} is damaged: {len(bad)} rows are marked done but hold no result "
+                f"(first: combination {bad[0]}); {intact} other done rows look intact; run the "
+                "sweep again with --overwrite"
+            )
+    return grid, shape, n
+
+
+def _writer_state(path: Path) -> str | None:
+    """'running (pid ...)' while a sweep writes the file, 'interrupted ...' when its writer died
+    with the file open, None for a closed file."""
+    try:
+        sb = read_superblock(path)
+    except (SuperblockError, OSError):
+        return None
+    live = live_writer(path)
+    if live is not None:
+        return f"running ({live.describe()})"
+    if sb.open_for_writing:
+        held = read_holder(path)
+        who = f" ({held.describe()})" if held else ""
+        return (
+            f"interrupted: its writer{who} died; `hafc sweep SPEC -o {path} --resume` finishes it"
+        )
+    return None

@@ -8,6 +8,7 @@ asks for (the runner asks one chunk at a time).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,7 +37,7 @@ class Grid:
 
     @property
     def size(self) -> int:
-        return int(np.prod(self.shape, dtype=np.int64))
+        return math.prod(self.shape)  # exact: an int64 product would wrap on a huge grid
 
     @property
     def axis_names(self) -> tuple[str, ...]:

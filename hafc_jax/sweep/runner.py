@@ -11,13 +11,21 @@ import json
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .chunking import auto_batch_size, default_max_batch, iter_chunks, pad_indices, tree_nbytes
+from . import budget
+from .chunking import (
+    auto_batch_size,
+    default_max_batch,
+    iter_chunks,
+    memory_budget_bytes,
+    pad_indices,
+    tree_nbytes,
+)
 from .grid import Grid, expand
 from .spec import SpecError, SweepSpec, check_against_config, spec_hash
 
@@ -32,6 +40,7 @@ class SweepReport:
     n_chunks: int
     seconds: float
     first_chunk_seconds: float  # includes compilation
+    recovered: str | None = None  # the killed writer whose file a resume took over
 
     @property
     def combos_per_s(self) -> float:
@@ -89,6 +98,8 @@ def run_sweep(
     budget_bytes: int | None = None,
     extra_attrs: dict[str, str] | None = None,
     prepare: Callable[[], object] | None = None,
+    memory_cap: int | str | None = None,
+    file_cap: int | str | None = None,
 ) -> SweepReport:
     """Run every not-yet-done combination of ``spec``'s grid and stream it into ``out_path``.
 
@@ -98,6 +109,11 @@ def run_sweep(
     new one if there is none); otherwise an existing file needs ``overwrite=True``.
     ``prepare()``, if given, runs once before anything is traced or simulated (and not at all
     when a resumed file is already complete).
+    ``memory_cap``/``file_cap`` (bytes or sizes such as "2GiB"; defaults in
+    :mod:`hafc_jax.sweep.budget`) bound the grid's bookkeeping, one run's history and one
+    chunk, and the results file; they and the output path are checked before ``prepare()``,
+    before anything is traced, and before the file is created. A batch larger than the grid is
+    clamped to it.
     """
     import jax
 
@@ -105,17 +121,33 @@ def run_sweep(
 
     out_path = Path(out_path)
     grid = expand(spec)
+    cap = budget.memory_cap(memory_cap)
+    budget.check_grid_size(grid.shape, cap)  # before anything of size N exists
+    budget.check_writable(out_path)
     _check_axes(grid, base_params)
     check_against_config(spec, config)
+    budget.check_simulation(config, cap)  # one run's history, from the horizon alone
+    if batch_size is not None:
+        if batch_size < 1:
+            raise SpecError(f"batch size must be >= 1, got {batch_size}")
+        batch_size = min(int(batch_size), grid.size)  # never pad beyond the grid
     config_json = config_to_json(config)
     digest = spec_hash(spec, config_json)
     stride = spec.output.history_stride
 
     if resume and out_path.exists():
         writer = SweepWriter.resume(out_path, digest)  # refuses a different spec, untouched
-        batch_size = batch_size or int(np.asarray(_stored_batch(out_path)))
-        if prepare is not None and not writer.done.all():
-            prepare()
+        try:
+            given = batch_size is not None
+            batch_size = batch_size or int(np.asarray(_stored_batch(out_path)))
+            batch_size = min(batch_size, grid.size)
+            per_run = (budget.run_history_bytes(config) or 0) + budget.METRIC_BYTES_PER_RUN
+            budget.check_chunk(per_run, batch_size, cap, given=given)
+            if prepare is not None and not writer.done.all():
+                prepare()
+        except BaseException:
+            writer.close()
+            raise
     else:
         if prepare is not None:
             prepare()
@@ -129,8 +161,11 @@ def run_sweep(
         # tracing time on the closed loop).
         shapes = jax.eval_shape(lambda p: simulate_batch(config, p), one)
         per_run = tree_nbytes(shapes) // b0
+        given = batch_size is not None
         if batch_size is None:
+            budget_bytes = min(budget_bytes or memory_budget_bytes(), cap)
             batch_size = auto_batch_size(per_run, grid.size, budget_bytes)
+        budget.check_chunk(per_run, batch_size, cap, given=given)
         metric_shapes = {k: (v.shape[1:], v.dtype) for k, v in _fields(shapes.metrics).items()}
         history_shapes = None
         if spec.output.histories:
@@ -147,6 +182,11 @@ def run_sweep(
             metric_shapes=metric_shapes,
             history_shapes=history_shapes,
         )
+        stored = sum(
+            int(np.prod(fl.shape, dtype=np.int64)) * np.dtype(fl.dtype).itemsize
+            for fl in (*layout.params, *layout.metrics, *layout.history)
+        )
+        budget.check_file(grid.size, stored, budget.file_cap(out_path, file_cap), out_path)
         attrs = {
             "name": spec.name,
             "description": spec.description,
@@ -170,7 +210,7 @@ def run_sweep(
         n_done0 = int(done.sum())
         todo = np.flatnonzero(done == 0)
         del done
-        return _drive(
+        report = _drive(
             grid,
             writer,
             todo,
@@ -186,6 +226,10 @@ def run_sweep(
         )
     finally:
         writer.close()
+    if writer.recovered is not None:
+        who = writer.recovered
+        report = replace(report, recovered=who if isinstance(who, str) else who.describe())
+    return report
 
 
 def _stored_batch(path: Path):
