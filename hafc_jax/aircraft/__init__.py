@@ -14,6 +14,7 @@ from .interp import Table as Table
 from .interp import interp as interp
 from .linearize import LinearModel as LinearModel
 from .linearize import linearize as linearize
+from .linearize import linearize_batch as linearize_batch
 from .linearize import reduced_derivative as reduced_derivative
 from .linearize import trim_vector as trim_vector
 from .mass import MassProperties as MassProperties
@@ -27,3 +28,4 @@ from .tables import load_gtm as load_gtm
 from .trim import TRIM_TOLERANCE as TRIM_TOLERANCE
 from .trim import Trim as Trim
 from .trim import trim as trim
+from .trim import trim_batch as trim_batch

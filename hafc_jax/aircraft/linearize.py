@@ -11,6 +11,8 @@ interpolation defines its derivative there as the mean of the two adjacent cell 
 symmetric derivative, see interp.py), so the linear model does not depend on which cell a lookup
 happens to pick.
 
+``linearize_batch`` linearises a batch of trims (``trim_batch``'s result) in one compiled call.
+
 NASA-form blocks (as ``linmodel`` prints them): longitudinal states [V, alpha, q, theta] with the
 elevator input per degree; lateral states [beta, p, r, phi] with aileron and rudder per degree.
 """
@@ -114,3 +116,23 @@ def _linearize(gtm: GTMModel, tr: Trim, k: Array, on: Array) -> LinearModel:
         lat_A=A[np.ix_(lat, lat)],
         lat_B=B[lat][:, [0, 2]] * DEG,
     )
+
+
+def linearize_batch(
+    gtm: GTMModel, trims: Trim, damage_case: Array | None = None, damage_on: Array | None = None
+) -> LinearModel:
+    """:func:`linearize` of every row of a batch of trims (every leaf with a leading axis N, as
+    ``trim_batch`` returns them), in one compiled call; the result's leaves gain the axis N.
+
+    damage_case and damage_on default per row as in :func:`linearize` (each trim's own case,
+    damage on for a damaged case); either may be given as a scalar or an (N,) array. A row whose
+    trim did not converge is linearised all the same (check ``trims.converged``).
+    """
+    k = trims.damage_case if damage_case is None else damage_case
+    k = jnp.broadcast_to(jnp.asarray(k, dtype=jnp.int32), trims.damage_case.shape)
+    on = (k > 0).astype(jnp.float64) if damage_on is None else damage_on
+    on = jnp.broadcast_to(jnp.asarray(on, dtype=jnp.float64), k.shape)
+    return _linearize_batch(gtm, trims, k, on)
+
+
+_linearize_batch = jax.jit(jax.vmap(_linearize, in_axes=(None, 0, 0, 0)))

@@ -12,6 +12,11 @@ lateral angle (beta, or phi if wings-level) is freed in its place.
 The solver is a damped Newton iteration with the Jacobian from ``jax.jacfwd`` (backtracking on
 the residual norm), written with ``lax.while_loop`` so that trim jits and vmaps (e.g. over
 ``damage_case``). Damage is fully on (``damage_on = 1``) for ``damage_case > 0``.
+
+``trim_batch`` trims a whole grid of conditions (arrays of shape (N,)) in one compiled call: the
+vmapped while loop runs until the last row stops, every row frozen at its own stopping point, so
+each row is the single ``trim`` of its condition; a condition that cannot trim is a row with
+``converged = False`` (nothing raises) and leaves its neighbours untouched.
 """
 
 from __future__ import annotations
@@ -21,17 +26,24 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from .atmosphere import KT_TO_FPS, atmosphere, tas_from_eas
 from .dynamics import state_derivative
+from .engines import engine_thrust
 from .mass import surfaces_alive
 from .state import Controls, GTMState, body_velocity
 from .tables import GTMModel
 
 TRIM_TOLERANCE = 1e-8  # max |d/dt [u v w p q r]| for a converged trim (ft/s^2, rad/s^2)
 _STOP_TOLERANCE = 1e-12
-_BACKTRACK = 2.0 ** -jnp.arange(12)
+_BACKTRACK = 2.0 ** -np.arange(12.0)  # NumPy: nothing runs JAX at import
+# start throttles (fraction), tried in order: the first whose net thrust (gross minus NASA's ram
+# drag) is positive on both engines, so that the Newton Jacobian is not singular in the throttle
+# (thrust = max(0, gross - ram drag) has zero slope where it clips: 35% gives no net thrust above
+# about 135 kt EAS); where 35% works, as everywhere the tests trimmed before, the start is as it was
+_START_THROTTLES = np.array([0.35, 0.5, 0.65, 0.8, 1.0])
 
 
 class Trim(NamedTuple):
@@ -123,7 +135,15 @@ def trim(
         pick = jnp.where(jnp.any(better), jnp.argmax(better), _BACKTRACK.shape[0] - 1)
         return candidates[pick], residuals[pick], it + 1
 
-    z0 = jnp.array([jnp.deg2rad(4.0), 0.0, 0.0, 0.0, 0.0, 0.35])
+    atm = atmosphere(altitude)
+    qbar = 0.5 * atm.density * tas * tas
+    starts = jnp.asarray(_START_THROTTLES)
+    net = jax.vmap(
+        lambda c: engine_thrust(100.0 * jnp.stack([c, c]), atm.pressure, qbar, gtm.airframe)
+    )(starts)
+    positive = jnp.all(net > 0.0, axis=1)
+    throttle0 = starts[jnp.where(jnp.any(positive), jnp.argmax(positive), starts.shape[0] - 1)]
+    z0 = jnp.stack([jnp.deg2rad(4.0), 0.0, 0.0, 0.0, 0.0, throttle0])
     z, r, it = jax.lax.while_loop(cond, body, (z0, residual(z0), jnp.asarray(0)))
     state, controls, alpha, beta, phi, theta = point(z)
     return Trim(
@@ -141,3 +161,36 @@ def trim(
         converged=(size(r) < TRIM_TOLERANCE) & jnp.all(jnp.isfinite(r)),
         iterations=it,
     )
+
+
+def trim_batch(
+    gtm: GTMModel,
+    eas_kt: Array,
+    altitude_ft: Array,
+    damage_case: Array = 0,
+    wings_level: bool = False,
+    max_iter: int = 60,
+) -> Trim:
+    """:func:`trim` of N conditions in one compiled call; every leaf of the result gains a
+    leading axis N.
+
+    ``eas_kt``, ``altitude_ft`` and ``damage_case`` are arrays of shape (N,) (or broadcast to
+    it; a scalar serves every row). One compilation serves every batch of the same N (the
+    broadcast happens before the compiled call). A row that cannot trim has
+    ``converged = False``; the other rows are what ``trim`` gives for them.
+    """
+    eas = np.asarray(eas_kt, dtype=np.float64)
+    alt = np.asarray(altitude_ft, dtype=np.float64)
+    case = np.asarray(damage_case, dtype=np.int32)
+    eas, alt, case = np.broadcast_arrays(eas, alt, case)
+    if eas.ndim != 1:
+        raise ValueError(f"trim_batch wants conditions of shape (N,), got {eas.shape}")
+    return _trim_batch(gtm, eas, alt, case, wings_level=wings_level, max_iter=max_iter)
+
+
+@partial(jax.jit, static_argnames=("wings_level", "max_iter"))
+def _trim_batch(gtm, eas, alt, case, wings_level, max_iter):
+    def one(e, a, k):
+        return trim(gtm, e, a, k, wings_level=wings_level, max_iter=max_iter)
+
+    return jax.vmap(one)(eas, alt, case)
