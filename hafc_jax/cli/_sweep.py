@@ -64,11 +64,48 @@ def _load(path, load_spec):
     from hafc_jax.sweep import SpecError
 
     try:
+        _precheck_counts(path)
         return load_spec(path)
     except UnicodeDecodeError:
         raise SpecError(f"{path} is not a text (UTF-8) TOML file") from None
     except IsADirectoryError:
         raise SpecError(f"sweep spec {path} is a directory") from None
+
+
+def _precheck_counts(path) -> None:
+    """Refuse a generated axis too long to hold (``{linspace = [0, 1, 1e10]}``) before the spec
+    parser makes its values: each value takes 8 bytes and the grid's bookkeeping 24 a
+    combination (hafc_jax.sweep.budget), against the memory cap."""
+    import math
+    import tomllib
+    from pathlib import Path
+
+    from hafc_jax.sweep import budget
+
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except (tomllib.TOMLDecodeError, OSError):
+        return  # the spec parser reports it
+    grid = data.get("grid") if isinstance(data, dict) else None
+    if not isinstance(grid, dict):
+        return
+    sizes = []
+    for name, raw in grid.items():
+        n = 1
+        if isinstance(raw, dict):
+            for kind in ("linspace", "logspace"):
+                triple = raw.get(kind)
+                if isinstance(triple, list) and len(triple) == 3 and isinstance(triple[2], int):
+                    n = max(n, triple[2])
+        elif isinstance(raw, list):
+            n = len(raw)
+        sizes.append(max(1, n))
+        if n * 8 * 4 > budget.memory_cap():
+            raise budget.BudgetError(
+                f"{path}: grid.{name} asks for {n:.4g} values, more than the memory cap holds"
+            )
+    if math.prod(sizes) > 2**62:
+        raise budget.BudgetError(f"{path}: the grid has {math.prod(sizes):.4g} combinations")
 
 
 def parse_batch_size(raw):
@@ -120,7 +157,11 @@ def run(args) -> int:
         cap = budget.memory_cap(args.memory_cap)
         file_cap = budget.file_cap(out, args.max_file_size)
         budget.check_grid_size(expand(spec).shape, cap)
-        config, params, sim, base = closed_loop_backend(spec, args.spec)
+        budget.check_horizon_overrides(spec.overrides)
+        try:
+            config, params, sim, base = closed_loop_backend(spec, args.spec)
+        except (OverflowError, ArithmeticError) as exc:  # e.g. a horizon of inf steps
+            raise UserError(f"config: {' '.join(str(exc).split())}") from None
         report = run_sweep(
             spec,
             out,

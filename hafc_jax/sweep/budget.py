@@ -153,6 +153,22 @@ def horizon_samples(config) -> int | None:
     return math.ceil(steps / max(every, 1)) + 1
 
 
+HORIZON_KEYS = ("duration_s", "dt", "delay_max_s")
+
+
+def check_horizon_overrides(overrides) -> None:
+    """Overrides (``[overrides]``, ``--set``) of the horizon must be finite positive numbers:
+    refused before the config is loaded (an infinite duration is an infinite number of steps)."""
+    for key in HORIZON_KEYS:
+        if key not in overrides:
+            continue
+        v = overrides[key]
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            continue  # the config's own validation names the type
+        if not math.isfinite(v) or v <= 0 and key != "delay_max_s" or v < 0:
+            raise BudgetError(f"{key} must be a finite positive number of seconds, got {v}")
+
+
 def run_history_bytes(config) -> int | None:
     samples = horizon_samples(config)
     return None if samples is None else samples * HISTORY_BYTES_PER_SAMPLE

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .spec import SweepSpec
+from .spec import SpecError, SweepSpec
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,11 @@ def expand(spec: SweepSpec) -> Grid:
     values = {}
     for axis in spec.axes:
         dtype = np.int32 if axis.integer else np.float64
-        values[axis.name] = np.asarray(axis.values, dtype=dtype)
+        v = np.asarray(axis.values, dtype=np.float64)
+        if not np.isfinite(v).all():  # e.g. {logspace = [1, 400, 3]} overflows to inf
+            raise SpecError(f"grid.{axis.name}: values are not finite ({v[~np.isfinite(v)][0]})")
+        if axis.integer and (np.abs(v) > np.iinfo(np.int32).max).any():
+            raise SpecError(f"grid.{axis.name}: values must fit a 32-bit integer")
+        values[axis.name] = v.astype(dtype)
     integer = frozenset(a.name for a in spec.axes if a.integer)
     return Grid(dims=tuple(dims), values=values, integer_axes=integer)
