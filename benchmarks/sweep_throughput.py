@@ -49,14 +49,17 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy_baseline as nb  # noqa: E402
 
-import hafc_jax  # noqa: E402,F401  (x64 unless HAFC_JAX_X64=0)
+import hafc_jax  # noqa: E402
 from hafc_jax.closed_loop import (  # noqa: E402
-    LearningParams,
-    build,  # noqa: E402
+    RunParams,
+    build,
     compiled_batch,
     default_params,
-    load_config,  # noqa: E402
+    inputs,
+    load_config,
 )
+
+hafc_jax.enable_x64()  # float64 unless HAFC_JAX_X64=0
 
 CONFIG = ROOT / "configs" / "linear_damaged_wing.toml"
 
@@ -89,7 +92,7 @@ class PeakRSS:
         self.peak = max(self.peak, _rss_bytes())
 
 
-def batch_params(config, n: int) -> LearningParams:
+def batch_params(config, n: int) -> RunParams:
     """A spread of learning rates and e-modification weights (the rest the config's)."""
     base = default_params(config)
     if n == 1:
@@ -100,7 +103,7 @@ def batch_params(config, n: int) -> LearningParams:
     leaves = {k: jnp.full((n,), v, dtype=v.dtype) for k, v in base._asdict().items()}
     leaves["gamma"] = jnp.asarray(gamma)
     leaves["mu"] = jnp.asarray(mu)
-    return LearningParams(**leaves)
+    return RunParams(**leaves)
 
 
 def _median_time(fn, repeats: int) -> tuple[float, list[float], object]:
@@ -126,7 +129,6 @@ def _max_rel(port: dict, traj) -> float:
 
 
 def bench_batches(config, batches, repeats, single_runs) -> tuple[list[dict], dict]:
-    built = build(config)
     model = nb.port_model(config)
     steps = config.n_steps
     fn = compiled_batch(config)
@@ -139,15 +141,16 @@ def bench_batches(config, batches, repeats, single_runs) -> tuple[list[dict], di
     rows, check = [], {}
     for n in batches:
         params = jax.device_put(batch_params(config, n))
+        args = inputs(config, params)  # tables, vector leaves, the trims (host side)
         t0 = time.perf_counter()
-        lowered = fn.lower(built.plant_params, built.model, params)
+        lowered = fn.lower(*args[:2], params, args[2])
         t_lower = time.perf_counter() - t0
         t0 = time.perf_counter()
         exe = lowered.compile()
         t_compile = time.perf_counter() - t0
 
-        def run_jax(exe=exe, params=params):
-            return jax.block_until_ready(exe(built.plant_params, built.model, params))
+        def run_jax(exe=exe, params=params, args=args):
+            return jax.block_until_ready(exe(*args[:2], params, args[2]))
 
         t_jax, jax_times, traj = _median_time(run_jax, repeats)
         with np.errstate(all="ignore"):  # frozen diverged runs may overflow in the trial step

@@ -1,15 +1,27 @@
 """hafc-jax: hybrid adaptive flight control on NASA's GTM T2, in JAX.
 
-Float64 is switched on at import: simulations and the stability analysis are
-float64 by default. Set ``HAFC_JAX_X64=0`` before import to leave JAX's default
-(float32) alone, for example for a float32 throughput study.
+Importing the package changes no global state and runs no JAX. Simulations and the stability
+analysis are float64: the entry points (the ``hafc`` command, the test suite) switch JAX's
+``jax_enable_x64`` on; from Python call ``hafc_jax.enable_x64()`` once, before creating arrays
+(``simulate`` refuses to run in float32 unless ``HAFC_JAX_X64=0`` asks for it, for a float32
+throughput study).
 """
+
+from __future__ import annotations
 
 import os as _os
 
-import jax as _jax
-
-if _os.environ.get("HAFC_JAX_X64", "1") != "0":
-    _jax.config.update("jax_enable_x64", True)
-
 __version__ = "0.1.0"
+
+
+def float32_requested() -> bool:
+    """True when ``HAFC_JAX_X64=0``: the user asked for JAX's float32 default (throughput)."""
+    return _os.environ.get("HAFC_JAX_X64", "1") == "0"
+
+
+def enable_x64() -> None:
+    """Switch JAX to float64 (the engine's default precision), unless ``HAFC_JAX_X64=0``."""
+    if not float32_requested():
+        import jax
+
+        jax.config.update("jax_enable_x64", True)

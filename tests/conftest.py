@@ -1,5 +1,7 @@
 import jax
 
-jax.config.update("jax_enable_x64", True)
+import hafc_jax
 
-import hafc_jax  # noqa: E402,F401  (turns on x64 as users get it)
+# what the `hafc` entry point does: importing the package itself changes no global state
+hafc_jax.enable_x64()
+assert jax.config.jax_enable_x64

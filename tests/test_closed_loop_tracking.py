@@ -87,7 +87,8 @@ def test_ideal_direct_weights_cancel_the_modelling_error():
     import jax
     import jax.numpy as jnp
 
-    from hafc_jax.closed_loop import _simulate, build
+    from hafc_jax import closed_loop
+    from hafc_jax.closed_loop import build, initial_state, resolve, structure
     from hafc_jax.control import N_SIGMA_PI, sigma_pi_index
     from hafc_jax.plant import linear
 
@@ -112,19 +113,18 @@ def test_ideal_direct_weights_cancel_the_modelling_error():
     for i in range(3):
         W_star[sigma_pi_index("omega", i), :] = dA1[:, i]
 
-    def run(pp, model, lp, W0):
-        init = _simulate.initial_state  # start the direct weights at W0 (traced)
-        _simulate.initial_state = lambda *a: init(*a)._replace(W=W0)
-        try:
-            return _simulate._run(cfg, built.plant, pp, model, lp)
-        finally:
-            _simulate.initial_state = init
+    s = structure(cfg)
+
+    def run(params, W0):  # start the direct weights at W0 (traced): the initial state is an input
+        z0 = initial_state(s, built.plant, params)._replace(W=W0)
+        return closed_loop.run(s, built.plant, params, z0)
 
     f = jax.jit(run)
     lp = default_params(cfg, gamma=10.0)
+    params = resolve(cfg, lp)._replace(plant=pp, model=built.model)
     err = {}
     for name, W0 in (("ideal", W_star), ("zero", 0.0 * W_star), ("flipped", -W_star)):
-        tr = f(pp, built.model, lp, jnp.asarray(W0))
+        tr = f(params, jnp.asarray(W0))
         assert int(tr.metrics.status) == STATUS_OK
         err[name] = float(np.max(np.asarray(tr.metrics.max_abs_error)))
     assert err["ideal"] < 1e-8, err

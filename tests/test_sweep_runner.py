@@ -175,7 +175,7 @@ class OnlyGamma(NamedTuple):
 
 
 def test_unknown_axis_against_real_params_and_batch_size_rules(tmp_path):
-    with pytest.raises(SpecError, match="'mu' is not a LearningParams field"):
+    with pytest.raises(SpecError, match="'mu' is not a run parameter"):
         run_sweep(
             loads_spec(SPEC),
             tmp_path / "x.h5",

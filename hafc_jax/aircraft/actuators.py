@@ -18,13 +18,13 @@ data; these defaults are ours and documented as such.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax.numpy as jnp
-import numpy as np
 from jax import Array
 
-DEG = np.pi / 180.0
+DEG = math.pi / 180.0
 
 
 class ActuatorParams(NamedTuple):
@@ -34,12 +34,18 @@ class ActuatorParams(NamedTuple):
     upper: Array  # (3,) rad
 
 
+# the defaults as plain Python floats (read by the config without starting JAX)
+TIME_CONSTANT_S = 0.025
+RATE_LIMIT_RAD_S = (150.0 * DEG,) * 3
+POSITION_LIMIT_RAD = (20.0 * DEG, 30.0 * DEG, 30.0 * DEG)  # symmetric: lower = -upper
+
+
 def default_actuator_params() -> ActuatorParams:
     return ActuatorParams(
-        time_constant=jnp.full(3, 0.025),
-        rate_limit=jnp.full(3, 150.0 * DEG),
-        lower=jnp.array([-20.0, -30.0, -30.0]) * DEG,
-        upper=jnp.array([20.0, 30.0, 30.0]) * DEG,
+        time_constant=jnp.full(3, TIME_CONSTANT_S),
+        rate_limit=jnp.asarray(RATE_LIMIT_RAD_S),
+        lower=-jnp.asarray(POSITION_LIMIT_RAD),
+        upper=jnp.asarray(POSITION_LIMIT_RAD),
     )
 
 

@@ -175,13 +175,21 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
                 raise UserError(f"{path}: metrics {', '.join(missing)} missing (old closed loop?)")
             pe = pe_levels(*(res.metric(m)[rows] for m in names), gamma_mode=gamma_mode)
             params = {k: res.param(k)[rows] for k in ("gamma", "mu", "lam", "r")}
+            # per-run gains where the file has them (Kp, Ki are run parameters: sweepable)
+            gains = {}
+            for stem in ("kp", "ki"):
+                try:
+                    cols = [res.param(f"{stem}_{a}")[rows] for a in "pqr"]
+                except (KeyError, ResultsFileError):  # a file from before gains were per run
+                    continue
+                gains[stem] = np.stack(cols, axis=-1)
             status = res.metric("status")[rows] if "status" in res.metric_names else None
     except ResultsFileError as exc:
         raise UserError(str(exc)) from None
     _check_can_write(path)  # before the analysis runs, not after
     learn = learning_inputs(params, law)
-    kp = np.asarray(cfg["kp"])[None, :]
-    ki = np.asarray(cfg["ki"])[None, :]
+    kp = gains.get("kp", np.asarray(cfg["kp"])[None, :])
+    ki = gains.get("ki", np.asarray(cfg["ki"])[None, :])
     out = analyze_batch(kp, ki, law=law, **learn, **pe)
     attrs = {
         "law": law,

@@ -42,15 +42,19 @@ def run(args: argparse.Namespace) -> int:
         parse_overrides,
         simulate,
     )
+    from ..sweep.budget import BudgetError, check_horizon_overrides, check_simulation
     from .main import UserError
 
     if not Path(args.config).is_file():
         raise UserError(f"config file not found: {args.config}")
     try:
-        config = load_config(args.config, parse_overrides(args.overrides))
+        overrides = parse_overrides(args.overrides)
+        check_horizon_overrides(overrides)
+        config = load_config(args.config, overrides, parse_strings=False)
+        check_simulation(config)  # the history against the memory cap, before anything runs
         params = default_params(config)
         build(config)  # trim and linearise here: a BuildError (a ConfigError) is a user error
-    except ConfigError as exc:
+    except (ConfigError, BudgetError) as exc:
         raise UserError(str(exc)) from None
     traj = simulate(config, params)
     metrics = {k: _to_python(v) for k, v in traj.metrics._asdict().items()}

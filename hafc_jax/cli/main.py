@@ -52,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    import hafc_jax
+
+    hafc_jax.enable_x64()  # the entry point sets the precision; importing the package does not
     try:
         code = int(args.func(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not at exit
@@ -83,5 +86,8 @@ def _silence_stdout() -> None:
         pass
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # python -m hafc_jax.cli.main: run the package's module, whose
+    # UserError the sub-commands raise (this __main__ copy would not catch it)
+    from hafc_jax.cli.main import main as _main
+
+    sys.exit(_main())

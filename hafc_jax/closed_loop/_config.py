@@ -1,48 +1,39 @@
-"""Simulation configuration (static, frozen pydantic) and the batched LearningParams.
+"""Simulation configuration: one frozen, validated pydantic object read from TOML.
 
-``SimConfig`` fixes shapes and code paths (hashable, compared by value, so it can key the jit
-cache); ``LearningParams`` holds the sweepable scalars as float64/int32 array leaves.
+``SimConfig`` is what a user writes. The closed loop splits it in two (docs/design.md): the
+static ``Structure`` (``closed_loop.structure``: what fixes shapes and code paths, the jit cache
+key) and the numeric ``RunParams``/``Params`` (every number, traced: a new value never
+recompiles). The validation rules of every run parameter live in ``hafc_jax.parameters``.
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from pathlib import Path
-from typing import Any, Literal, NamedTuple
+from typing import Any, Literal
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-from jax import Array
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, model_validator
 
-from ..aircraft.actuators import default_actuator_params
+from .. import parameters as names
+from ..aircraft.actuators import POSITION_LIMIT_RAD, RATE_LIMIT_RAD_S, TIME_CONSTANT_S
 
 Vec3 = tuple[float, float, float]
 DEG = math.pi / 180.0
-DAMAGE_CASES = range(0, 7)  # 0 undamaged, 1..6 NASA's cases (hafc_jax/aircraft/tables.py)
-TROPOPAUSE_FT = 36089.0  # the atmosphere model is the troposphere's (aircraft/atmosphere.py)
+DAMAGE_CASES = names.DAMAGE_CASES
+TROPOPAUSE_FT = names.TROPOPAUSE_FT
+_INF_WORDS = {"inf", "+inf", "-inf", "infinity", "+infinity", "-infinity", "nan"}
 
 
 class ConfigError(ValueError):
     """A bad configuration (unknown key, bad value): one line."""
 
 
-def _actuator_defaults() -> tuple[float, Vec3, Vec3]:
-    """(tau, position limits, rate limits) of ``aircraft.actuators.default_actuator_params`` as
-    Python floats, read in float64 whatever JAX's default precision (HAFC_JAX_X64=0)."""
-    with jax.enable_x64(True):
-        act = default_actuator_params()
-        taus = {float(v) for v in act.time_constant}
-        if len(taus) != 1 or not bool(jnp.all(act.lower == -act.upper)):
-            raise RuntimeError("SimConfig needs one actuator time constant and symmetric limits")
-        upper = tuple(float(v) for v in act.upper)
-        rate = tuple(float(v) for v in act.rate_limit)
-    return taus.pop(), upper, rate  # type: ignore[return-value]
-
-
-_ACT_TAU, _ACT_POSITION, _ACT_RATE = _actuator_defaults()
+# run parameters that are config keys as they are (kp, ki, ref_a are per-axis vectors here)
+_CONFIG_RUN_KEYS = frozenset(
+    f for f in names.RUN_FIELD_NAMES if not any(f in g for g in names.AXIS_GROUPS.values())
+)
 
 
 class SimConfig(BaseModel):
@@ -85,9 +76,9 @@ class SimConfig(BaseModel):
     # actuators
     actuator: Literal["ideal", "first_order"] = "first_order"
     # defaults: hafc_jax.aircraft.actuators.default_actuator_params (docs/aircraft.md)
-    actuator_tau_s: float = _ACT_TAU  # 0.025 s
-    position_limit: Vec3 = _ACT_POSITION  # (20, 30, 30) deg
-    rate_limit: Vec3 = _ACT_RATE  # 150 deg/s
+    actuator_tau_s: float = TIME_CONSTANT_S  # 0.025 s
+    position_limit: Vec3 = POSITION_LIMIT_RAD  # (20, 30, 30) deg
+    rate_limit: Vec3 = RATE_LIMIT_RAD_S  # 150 deg/s
     delay_max_s: float = 0.2
     # sensors and estimates
     accel_estimate: Literal["ideal", "filter"] = "ideal"
@@ -112,41 +103,56 @@ class SimConfig(BaseModel):
     damage_case: int = 4
     seed: int = 0
 
-    @field_validator(
-        "dt", "duration_s", "actuator_tau_s", "accel_filter_tau_s", "eas_kt", "delay_max_s"
-    )
+    @model_validator(mode="before")
+    @classmethod
+    def _strict_numbers(cls, data: Any) -> Any:
+        """No string-to-number coercion ("4" is not 4); "inf"/"nan" words only where a float
+        may be infinite (JSON writes inf as "Infinity")."""
+        if not isinstance(data, dict):
+            return data
+        for key, value in data.items():
+            field = cls.model_fields.get(key)
+            if field is None:
+                continue
+            ann = str(field.annotation)
+            numeric = any(t in ann for t in ("float", "int", "Vec3", "tuple"))
+            items = value if isinstance(value, list | tuple) else [value]
+            for v in items:
+                if isinstance(v, bool) and "bool" not in ann:
+                    raise ValueError(f"{key!r} must be a number, got {v!r}")
+                if numeric and isinstance(v, str) and v.strip().lower() not in _INF_WORDS:
+                    raise ValueError(f"{key!r} must be a number, got the string {v!r}")
+            if key in names.INT_FIELDS + ("save_every",) and isinstance(value, float):
+                raise ValueError(f"{key!r} must be an integer, got {value!r}")
+        return data
+
+    @field_validator("dt", "duration_s", "delay_max_s")
     @classmethod
     def _positive(cls, v: float) -> float:
-        if not v > 0:  # also refuses nan
-            raise ValueError("must be > 0")
+        if not (v > 0 and math.isfinite(v)):  # also refuses nan
+            raise ValueError("must be finite and > 0")
         return v
 
-    @field_validator("kp", "ki", "ref_a", "position_limit", "rate_limit")
+    @field_validator("kp", "ki", "ref_a", "position_limit", "rate_limit", "multisine_freqs_hz")
     @classmethod
-    def _positive_vec(cls, v: Vec3) -> Vec3:
-        if not all(x > 0 for x in v):
-            raise ValueError("every entry must be > 0")
+    def _positive_vec(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if not all(x > 0 and math.isfinite(x) for x in v):
+            raise ValueError("every entry must be finite and > 0")
         return v
 
-    @field_validator("altitude_ft")
+    @field_validator("multisine_amplitude")
     @classmethod
-    def _altitude(cls, v: float) -> float:
-        if not 0.0 <= v < TROPOPAUSE_FT:
-            raise ValueError(f"must lie in the troposphere, 0 <= altitude_ft < {TROPOPAUSE_FT:g}")
+    def _finite_vec(cls, v: Vec3) -> Vec3:
+        if not all(math.isfinite(x) for x in v):
+            raise ValueError("every entry must be finite")
         return v
 
-    @field_validator("damage_case")
+    @field_validator(*(f for f in names.RUN_FIELD_NAMES if f in _CONFIG_RUN_KEYS))
     @classmethod
-    def _damage(cls, v: int) -> int:
-        if v not in DAMAGE_CASES:
-            raise ValueError("damage cases are 0 (undamaged) to 6")
-        return v
-
-    @field_validator("delay_s")
-    @classmethod
-    def _delay(cls, v: float) -> float:
-        if not v >= 0:
-            raise ValueError("must be >= 0")
+    def _run_parameter(cls, v, info):
+        err = names.rule_error(info.field_name, v)
+        if err:
+            raise ValueError(err)
         return v
 
     @field_validator("save_every")
@@ -165,6 +171,11 @@ class SimConfig(BaseModel):
         if self.n_steps == 0:
             raise ValueError(
                 f"duration_s {self.duration_s} is shorter than one step (dt = {self.dt})"
+            )
+        if abs(self.n_steps * self.dt - self.duration_s) > 1e-9 * max(self.duration_s, 1.0):
+            raise ValueError(
+                f"duration_s {self.duration_s} is not a whole number of steps of dt = {self.dt}"
+                f" (nearest: {self.n_steps * self.dt:g})"
             )
         t0, t1 = self.pe_window_s
         if not (0.0 <= t0 < t1 and t0 < self.duration_s):
@@ -201,72 +212,12 @@ class SimConfig(BaseModel):
     def delay_buffer_len(self) -> int:
         return int(math.ceil(self.delay_max_s / self.dt)) + 2
 
-
-class LearningParams(NamedTuple):
-    """Batchable, differentiable scalars (every leaf an array ()); sweep axis names."""
-
-    gamma: Array
-    mu: Array
-    lam: Array
-    eta: Array
-    r: Array
-    doublet_amplitude: Array
-    delay_s: Array
-    gyro_noise_std: Array
-    damage_case: Array  # int32
-    seed: Array  # int32
-
-
-FLOAT_FIELDS = ("gamma", "mu", "lam", "eta", "r", "doublet_amplitude", "delay_s", "gyro_noise_std")
-INT_FIELDS = ("damage_case", "seed")
-
-
-def _concrete(x) -> np.ndarray | None:
-    """The value of ``x`` as NumPy, or None under a trace (jit / vmap / grad)."""
-    if isinstance(x, jax.core.Tracer):
-        return None
-    return np.asarray(x)
-
-
-def check_params(params: LearningParams, config: SimConfig | None = None) -> LearningParams:
-    """Refuse concrete values the closed loop would silently change: damage_case outside 0..6
-    (JAX's gathers clamp it to case 6), negative delay_s and, given ``config``, delay_s above
-    delay_max_s (the ring buffer holds its oldest value). Traced leaves are not checked."""
-    dc = _concrete(params.damage_case)
-    if dc is not None and dc.size and (dc.min() < 0 or dc.max() > DAMAGE_CASES[-1]):
-        bad = sorted({int(v) for v in dc.ravel() if int(v) not in DAMAGE_CASES})
-        raise ConfigError(f"damage cases are 0 (undamaged) to 6, got {bad}")
-    d = _concrete(params.delay_s)
-    if d is not None and d.size:
-        if not np.all(d >= 0):
-            raise ConfigError(f"delay_s must be >= 0, got {float(np.nanmin(d))!r}")
-        if config is not None and np.max(d) > config.delay_max_s:
-            raise ConfigError(
-                f"delay_s {float(np.max(d))!r} exceeds delay_max_s {config.delay_max_s}"
-                " (a static config key: raise it)"
-            )
-    return params
-
-
-def default_params(config: SimConfig, **overrides: Any) -> LearningParams:
-    """The config's defaults as arrays; keyword overrides (scalars or arrays), checked by
-    ``check_params`` where concrete."""
-    unknown = set(overrides) - set(LearningParams._fields)
-    if unknown:
-        raise ConfigError(f"unknown learning parameter(s): {', '.join(sorted(unknown))}")
-    vals = {}
-    for name in FLOAT_FIELDS:
-        vals[name] = jnp.asarray(overrides.get(name, getattr(config, name)), dtype=jnp.float64)
-    for name in INT_FIELDS:
-        vals[name] = jnp.asarray(overrides.get(name, getattr(config, name)), dtype=jnp.int32)
-    return check_params(LearningParams(**vals), config)
-
-
-def stack_params(params: list[LearningParams], config: SimConfig | None = None) -> LearningParams:
-    """Stack single-run params into a batch (leading axis), checked by ``check_params``
-    (delay_s against delay_max_s only given ``config``)."""
-    stacked = LearningParams(*(jnp.stack(leaves) for leaves in zip(*params, strict=True)))
-    return check_params(stacked, config)
+    def run_value(self, name: str) -> float | int:
+        """The config's default of run parameter ``name`` (kp_q reads kp[1], ...)."""
+        for stem, group in names.AXIS_GROUPS.items():
+            if name in group:
+                return getattr(self, stem)[group.index(name)]
+        return getattr(self, name)
 
 
 def _parse_value(text: str) -> Any:
@@ -291,16 +242,38 @@ def _format_error(exc: ValidationError) -> str:
     err = exc.errors()[0]
     loc = ".".join(str(p) for p in err["loc"]) or "config"
     if err["type"] == "extra_forbidden":
-        return f"unknown config key {loc!r}"
+        known = list(SimConfig.model_fields) + [k for g in names.AXIS_GROUPS.values() for k in g]
+        close = difflib.get_close_matches(loc, known, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        return f"unknown config key {loc!r}{hint}"
     msg = err["msg"].removeprefix("Value error, ")
     if not err["loc"]:  # a model-level check: its input is the whole config, leave it out
         return f"bad config: {msg}"
-    return f"bad value for {loc!r}: {msg} (got {err.get('input')!r})"
+    got = "" if "got" in msg else f" (got {err.get('input')!r})"
+    return f"bad value for {loc!r}: {msg}{got}"
+
+
+def _per_axis_keys(values: dict[str, Any]) -> dict[str, Any]:
+    """kp_p = 5 sets kp[0] (likewise ki_*, ref_a_*), over the vector's value or default."""
+    out = dict(values)
+    for stem, group in names.AXIS_GROUPS.items():
+        for i, key in enumerate(group):
+            if key in out:
+                base = out.get(stem, SimConfig.model_fields[stem].default)
+                if not isinstance(base, list | tuple) or len(base) != 3:
+                    break  # the vector itself is bad: pydantic reports it
+                vec = list(base)
+                vec[i] = out.pop(key)
+                out[stem] = tuple(vec)
+    return out
 
 
 def make_config(values: dict[str, Any]) -> SimConfig:
-    """Validate a dict into a SimConfig, raising ConfigError with one line."""
+    """Validate a dict into a SimConfig, raising ConfigError with one line. Keys may be table
+    paths (``learning.gamma``: the table name is ignored) and per-axis gains (``kp_q``)."""
+    values = {k.rpartition(".")[2]: v for k, v in values.items()}
     values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+    values = _per_axis_keys(values)
     try:
         return SimConfig(**values)
     except ValidationError as exc:
@@ -308,10 +281,16 @@ def make_config(values: dict[str, Any]) -> SimConfig:
 
 
 def load_config(
-    path: str | Path | None = None, overrides: dict[str, Any] | None = None
+    path: str | Path | None = None,
+    overrides: dict[str, Any] | None = None,
+    *,
+    parse_strings: bool = True,
 ) -> SimConfig:
     """Read a TOML config (flat keys; tables are flattened, their names ignored) and apply
-    ``overrides`` ({key: value}, or 'key=value' strings parsed as TOML)."""
+    ``overrides`` ({key: value}; with ``parse_strings`` a string value is parsed as TOML, so
+    ``{"gamma": "1e2"}`` is 100.0; values that are already typed, as from ``parse_overrides``
+    or a spec's [overrides], pass ``parse_strings=False`` so that ``"4"`` stays a string and is
+    refused where a number is due)."""
     values: dict[str, Any] = {}
     if path is not None:
         path = Path(path)
@@ -325,5 +304,5 @@ def load_config(
             else:
                 values[key] = val
     for key, val in (overrides or {}).items():
-        values[key] = _parse_value(val) if isinstance(val, str) else val
+        values[key] = _parse_value(val) if isinstance(val, str) and parse_strings else val
     return make_config(values)

@@ -7,9 +7,18 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
+from ..control._direct import safe_norm
+
 STATUS_OK = 0
 STATUS_DIVERGED = 1
 STATUS_NONFINITE = 2
+STATUS_TRIM_FAILED = 3  # the run's flight condition does not trim: nothing was simulated
+STATUS_NAMES = {
+    STATUS_OK: "ok",
+    STATUS_DIVERGED: "diverged",
+    STATUS_NONFINITE: "non-finite",
+    STATUS_TRIM_FAILED: "trim failed",
+}
 
 
 class Metrics(NamedTuple):
@@ -25,7 +34,7 @@ class Metrics(NamedTuple):
     weight_norm_peak_indirect: Array  # max ||Phi||_F
     weight_norm_final_indirect: Array
     indirect_error: Array  # ||Phi^T - [dA1 dA2 dB]||_F / ||[dA1 dA2 dB]||_F (nan: truth unknown)
-    status: Array  # int32: 0 ok, 1 diverged (left the bounds), 2 non-finite
+    status: Array  # int32: 0 ok, 1 diverged (left the bounds), 2 non-finite, 3 trim failed
     failure_time_s: Array  # time of the first failure (inf when ok)
     pe_alpha0: Array  # (3,) Eq. (30) window mean of beta_d^T beta_d (shared by the axes)
     pe_alpha1: Array  # (3,) Eq. (62) window mean of Theta^T Theta (shared by the axes)
@@ -74,9 +83,58 @@ class Accumulators(NamedTuple):
 
 
 def init_accumulators() -> Accumulators:
-    z = jnp.asarray(0.0)
-    return Accumulators(jnp.zeros(3), z, z, z, jnp.zeros(3), z, z, jnp.asarray(jnp.inf))
+    z = jnp.zeros(())
+    return Accumulators(
+        max_abs_error=jnp.zeros(3), saturated_steps=z, wd_peak=z, phi_peak=z,
+        gamma_sup=jnp.zeros(3), gamma_norm_sup=z, window_steps=z, failure_time=jnp.asarray(jnp.inf),
+    )  # fmt: skip
 
 
 def safe_ratio(num: Array, den: Array) -> Array:
     return jnp.where(den > 0, num / jnp.where(den > 0, den, 1.0), 0.0)
+
+
+def observe(
+    acc: Accumulators, W: Array, Phi: Array, sig, was_ok, now_ok, in_window, t_next
+) -> Accumulators:
+    """The running maxima and counters after one step, from the state and signals at t_k
+    (counted only while the run was ok; a failure stamps its time)."""
+    upd = was_ok
+    win = upd & (in_window > 0)
+    return Accumulators(
+        max_abs_error=jnp.where(
+            upd, jnp.maximum(acc.max_abs_error, jnp.abs(sig.omega_e)), acc.max_abs_error
+        ),
+        saturated_steps=acc.saturated_steps + jnp.where(upd & jnp.any(sig.saturated), 1.0, 0.0),
+        wd_peak=jnp.where(upd, jnp.maximum(acc.wd_peak, safe_norm(W)), acc.wd_peak),
+        phi_peak=jnp.where(upd, jnp.maximum(acc.phi_peak, safe_norm(Phi)), acc.phi_peak),
+        gamma_sup=jnp.where(win, jnp.maximum(acc.gamma_sup, jnp.abs(sig.ePb)), acc.gamma_sup),
+        gamma_norm_sup=jnp.where(
+            win, jnp.maximum(acc.gamma_norm_sup, safe_norm(sig.ePb)), acc.gamma_norm_sup
+        ),
+        window_steps=acc.window_steps + jnp.where(upd, in_window, 0.0),
+        failure_time=jnp.where(was_ok & ~now_ok, t_next, acc.failure_time),
+    )
+
+
+def finalize(acc: Accumulators, q, W, Phi, status, dt: float, indirect_error) -> Metrics:
+    """Metrics from the final quadratures ``q`` and accumulators."""
+    window = jnp.maximum(acc.window_steps * dt, dt)
+    return Metrics(
+        ise=q.ise,
+        max_abs_error=acc.max_abs_error,
+        hf_fraction=safe_ratio(q.hf_q, q.ise[1]),
+        hf_fraction_elevator=safe_ratio(q.hf_e, q.energy_e),
+        saturated_time_s=acc.saturated_steps * dt,
+        weight_norm_peak=jnp.maximum(acc.wd_peak, safe_norm(W)),
+        weight_norm_final=safe_norm(W),
+        weight_norm_peak_indirect=jnp.maximum(acc.phi_peak, safe_norm(Phi)),
+        weight_norm_final_indirect=safe_norm(Phi),
+        indirect_error=indirect_error,
+        status=status,
+        failure_time_s=acc.failure_time,
+        pe_alpha0=jnp.full(3, q.pe_beta / window),
+        pe_alpha1=jnp.full(3, q.pe_theta / window),
+        pe_gamma=acc.gamma_sup,
+        pe_gamma_norm=acc.gamma_norm_sup,
+    )

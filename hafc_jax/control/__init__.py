@@ -4,8 +4,13 @@ from . import _acceleration as acceleration
 from . import _direct as direct
 from . import _indirect_lyapunov as indirect_lyapunov
 from . import _rls as rls
+from ._basis import INDIRECT_BASES as INDIRECT_BASES
 from ._basis import N_SIGMA_PI as N_SIGMA_PI
 from ._basis import BasisScales as BasisScales
+from ._basis import GTMBasis as GTMBasis
+from ._basis import IndirectBasis as IndirectBasis
+from ._basis import ReducedBasis as ReducedBasis
+from ._basis import indirect_basis as indirect_basis
 from ._basis import indirect_basis_values as indirect_basis_values
 from ._basis import indirect_regressor as indirect_regressor
 from ._basis import indirect_size as indirect_size

@@ -61,33 +61,109 @@ def sigma_pi_index(term: str, axis_or_surface: int) -> int:
 # --- indirect regressor -----------------------------------------------------------------
 
 
-def indirect_basis_values(kind: str, scales: BasisScales, alpha, beta, rho, speed):
-    """(beta_omega (k,), beta_x (kx,), beta_delta (k,)) for the basis ``kind``.
+class IndirectBasis:
+    """The basis of the indirect regressor Theta (Eq. 14): a static, hashable object that knows
+    its sizes and its own named indices. ``k`` terms per rate and surface, ``kx`` per state.
 
-    'reduced': all ones (k = kx = 1), so Phi^T = [dA1_hat, dA2_hat, dB_hat] exactly.
-    'gtm': the paper's beta_omega = qn [1 a b], beta_x = qn, beta_delta = beta_omega.
+    Theta = [omega (x) beta_omega, (x / x_scale) (x) beta_x, delta (x) beta_delta], so the row of
+    Phi that multiplies rate/state/surface ``j`` times basis term ``l`` is ``block + j k + l``.
     """
-    if kind == "reduced":
+
+    name: str = ""
+    k: int = 1
+    kx: int = 1
+
+    def __hash__(self):
+        return hash((type(self), self.name))
+
+    def __eq__(self, other):
+        return type(self) is type(other)
+
+    def __repr__(self):
+        return f"{type(self).__name__}()"
+
+    @property
+    def size(self) -> int:
+        """Length of Theta: 3 k + 3 kx + 3 k."""
+        return 3 * self.k + 3 * self.kx + 3 * self.k
+
+    def index(self, block: str, j: int, term: int = 0) -> int:
+        """Row of Phi for ``block`` in ('omega', 'x', 'delta'), component ``j``, basis ``term``.
+
+        With the reduced basis, Phi[index('omega', j), i] is dA1_hat[i, j] (likewise dA2, dB)."""
+        if block == "omega":
+            return j * self.k + term
+        if block == "x":
+            return 3 * self.k + j * self.kx + term
+        if block == "delta":
+            return 3 * self.k + 3 * self.kx + j * self.k + term
+        raise ValueError(f"unknown regressor block {block!r} (omega, x, delta)")
+
+    def values(self, scales: BasisScales, alpha, beta, rho, speed):
+        """(beta_omega (k,), beta_x (kx,), beta_delta (k,))."""
+        raise NotImplementedError
+
+    def x_scale(self, scales: BasisScales) -> Array:
+        """Divisor of x = [dV, da, db] inside Theta."""
+        raise NotImplementedError
+
+
+class ReducedBasis(IndirectBasis):
+    """All ones (k = kx = 1), so Phi^T = [dA1_hat, dA2_hat, dB_hat] exactly; x unscaled."""
+
+    name = "reduced"
+    k = 1
+    kx = 1
+
+    def values(self, scales, alpha, beta, rho, speed):
         one = jnp.ones((1,))
         return one, one, one
-    if kind == "gtm":
+
+    def x_scale(self, scales):
+        return jnp.ones(3)
+
+
+class GTMBasis(IndirectBasis):
+    """The paper's beta_omega = qn [1 a b], beta_x = qn, beta_delta = beta_omega; x scaled by
+    [V0, 1, 1] so that every regressor entry is O(1) or smaller."""
+
+    name = "gtm"
+    k = 3
+    kx = 1
+
+    def values(self, scales, alpha, beta, rho, speed):
         qn = rho * speed**2 / scales.rho_v2_trim
         bw = qn * jnp.stack([jnp.ones_like(alpha), alpha, beta])
         return bw, qn[None], bw
-    raise ValueError(f"unknown indirect basis {kind!r}")
+
+    def x_scale(self, scales):
+        return jnp.stack([scales.speed_trim, 1.0, 1.0])
+
+
+INDIRECT_BASES = {b.name: b for b in (ReducedBasis(), GTMBasis())}
+
+
+def indirect_basis(kind: str) -> IndirectBasis:
+    """The basis object named ``kind`` ('reduced' or 'gtm')."""
+    try:
+        return INDIRECT_BASES[kind]
+    except KeyError:
+        raise ValueError(f"unknown indirect basis {kind!r}") from None
+
+
+def indirect_basis_values(kind: str, scales: BasisScales, alpha, beta, rho, speed):
+    """(beta_omega (k,), beta_x (kx,), beta_delta (k,)) for the basis named ``kind``."""
+    return indirect_basis(kind).values(scales, alpha, beta, rho, speed)
 
 
 def indirect_x_scale(kind: str, scales: BasisScales) -> Array:
-    """Divisor of x = [dV, da, db] inside Theta: 1 for 'reduced' (exact matrices), [V0, 1, 1]
-    for 'gtm' so that every regressor entry is O(1) or smaller."""
-    if kind == "reduced":
-        return jnp.ones(3)
-    return jnp.stack([scales.speed_trim, 1.0, 1.0])
+    """Divisor of x = [dV, da, db] inside Theta for the basis named ``kind``."""
+    return indirect_basis(kind).x_scale(scales)
 
 
 def indirect_size(kind: str) -> int:
-    """Length of Theta: 3 k + 3 kx + 3 k."""
-    return {"reduced": 9, "gtm": 21}[kind]
+    """Length of Theta for the basis named ``kind``."""
+    return indirect_basis(kind).size
 
 
 def indirect_regressor(basis_values, x_scale, omega, x, surfaces_dev) -> Array:

@@ -37,6 +37,22 @@ class Plant(Protocol):
 
     def init(self, plant_params: Any) -> Any: ...
 
+    def damage_level(self, damage_case: Array, onset_reached: Array) -> Array:
+        """The damage blend in [0, 1] once the onset time is reached (``onset_reached``)."""
+        ...
+
+    def rates(self, d_state: Any) -> Array:
+        """The angular-acceleration part (3,) of a derivative of ``state``."""
+        ...
+
+    def true_model(self, plant_params: Any, damage_on: Array) -> tuple[Array, Array, Array]:
+        """(A1, A2, B) of Eq. (1) of the plant itself, where it has one."""
+        ...
+
+    def indirect_truth(self, plant_params: Any, model: Any, damage_on: Array):
+        """([dA1 dA2 dB] (3, 9), valid): what the reduced indirect weights should learn."""
+        ...
+
     def derivative(self, plant_params: Any, state: Any, surfaces: Array, damage_on: Array) -> Any:
         """Time derivative of ``state`` for actual surface positions ``surfaces`` (3,) rad."""
         ...

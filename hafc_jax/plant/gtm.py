@@ -40,8 +40,35 @@ def gtm_plant_params(gtm: GTMModel, tr: Trim, damage_case: Array | None = None) 
 class GTMPlant:
     """Static under jit; pure methods, numbers in GTMPlantParams."""
 
+    def __hash__(self):
+        return hash(type(self))
+
+    def __eq__(self, other):
+        return type(self) is type(other)
+
     def init(self, params: GTMPlantParams) -> GTMState:
         return params.initial_state
+
+    def damage_level(self, damage_case: Array, onset_reached: Array) -> Array:
+        """The aircraft's damage switch: on after the onset (case 0 has no damage anyway)."""
+        return onset_reached
+
+    def rates(self, d_state: GTMState) -> Array:
+        """The angular-acceleration part of a derivative."""
+        return d_state.pqr
+
+    def true_model(self, params, damage_on):
+        raise ValueError(
+            "the nonlinear GTM has no exact (A1, A2, B): inversion_model = 'true' "
+            "needs plant = 'linear'"
+        )
+
+    def indirect_truth(self, params, model, damage_on) -> tuple[Array, Array]:
+        """The GTM's linearised increments (damaged minus nominal trim, rate form), valid when
+        the run started in its damaged trim (model.truth_gtm finite) and the damage is not nil."""
+        truth = model.truth_gtm
+        valid = jnp.all(jnp.isfinite(truth)) & (jnp.sum(jnp.nan_to_num(truth) ** 2) > 0)
+        return jnp.nan_to_num(truth), valid
 
     def derivative(
         self, params: GTMPlantParams, state: GTMState, surfaces: Array, damage_on: Array

@@ -146,15 +146,19 @@ def from_linear_models(nominal, damaged, trim_values: dict) -> LinearPlantParams
     )
 
 
-def _blend(params: LinearPlantParams, damage_on: Array) -> tuple[Array, Array]:
+def blend(params: LinearPlantParams, damage_on: Array) -> tuple[Array, Array]:
+    """The plant's (A, B) at damage level ``damage_on`` in [0, 1]: its own damage blend."""
     A = params.A_nominal + damage_on * (params.A_damaged - params.A_nominal)
     B = params.B_nominal + damage_on * (params.B_damaged - params.B_nominal)
     return A, B
 
 
+_blend = blend  # the name before the plant owned its blend (issue 7)
+
+
 def true_increments(params: LinearPlantParams, damage_on: Array) -> tuple[Array, Array, Array]:
     """(dA1, dA2, dB) = true minus nominal rate-form matrices at this damage level."""
-    A, B = _blend(params, damage_on)
+    A, B = blend(params, damage_on)
     A1, A2, Bw = rate_form(A, B)
     A1s, A2s, Bs = rate_form(params.A_nominal, params.B_nominal)
     return A1 - A1s, A2 - A2s, Bw - Bs
@@ -174,9 +178,27 @@ class LinearPlant:
     def init(self, plant_params: LinearPlantParams) -> Array:
         return jnp.zeros(8)
 
+    def damage_level(self, damage_case: Array, onset_reached: Array) -> Array:
+        """The blend factor: 1 after the onset for a damaged case (case 0 is undamaged: the
+        synthetic model's damaged matrices do not depend on the case number)."""
+        return onset_reached * (damage_case != 0).astype(onset_reached.dtype)
+
     def derivative(self, plant_params, state, surfaces, damage_on):
-        A, B = _blend(plant_params, damage_on)
+        A, B = blend(plant_params, damage_on)
         return A @ state + B @ (surfaces - plant_params.surfaces_trim)
+
+    def rates(self, d_state: Array) -> Array:
+        """The angular-acceleration part of a derivative."""
+        return d_state[RATES]
+
+    def true_model(self, plant_params, damage_on) -> tuple[Array, Array, Array]:
+        """(A1, A2, B) of Eq. (1) of the plant itself (the 'true' inversion model of tests)."""
+        return rate_form(*blend(plant_params, damage_on))
+
+    def indirect_truth(self, plant_params, model, damage_on) -> tuple[Array, Array]:
+        """([dA1 dA2 dB] (3, 9) the reduced indirect weights should learn, valid)."""
+        dA1, dA2, dB = true_increments(plant_params, damage_on)
+        return jnp.concatenate([dA1, dA2, dB], axis=1), jnp.asarray(True)
 
     def sense(self, plant_params: LinearPlantParams, state: Array) -> Measurement:
         """The measurement without the true angular acceleration (``omega_dot`` is nan; no

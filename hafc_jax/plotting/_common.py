@@ -7,23 +7,12 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-# The paper's symbols for the sweep axes (LearningParams field names).
-SYMBOLS = {
-    "gamma": "Γ",
-    "mu": "μ",
-    "lam": "Λ",
-    "eta": "η",
-    "r": "R",
-    "doublet_amplitude": "q_cmd",
-    "delay_s": "delay (s)",
-    "gyro_noise_std": "gyro noise σ",
-    "damage_case": "damage case",
-    "seed": "seed",
-}
+from .. import parameters as _names
 
 
 def symbol(axis: str) -> str:
-    return SYMBOLS.get(axis, axis)
+    """The paper's symbol of a run parameter (hafc_jax.parameters: the one table of them)."""
+    return _names.symbol(axis)
 
 
 def fmt(v) -> str:

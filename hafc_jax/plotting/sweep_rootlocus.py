@@ -14,7 +14,7 @@ import json
 
 import numpy as np
 
-from ._common import new_figure
+from ._common import new_figure, symbol
 
 PITCH = 1
 PE_METRICS = ("pe_alpha0", "pe_alpha1", "pe_gamma")
@@ -78,20 +78,11 @@ def rootlocus_figure(res, combos, *, rates=None, title: str = "", gamma_mode: st
     rates = np.logspace(-1, 5, 241) if rates is None else np.asarray(rates, dtype=float)
     locus = root_locus(law, kp, ki, rates, **params)
     fig, axs = new_figure(height=5.0, width=6.5, sharex=False)
-    symbols = {
-        "gamma": "Γ",
-        "lam": "Λ",
-        "mu": "μ",
-        "r": "R",
-        "alpha0": "α0",
-        "alpha1": "α1",
-        "gamma_pe": "γ",
-    }
-    extra = ", ".join(f"{symbols[k]} = {v:.3g}" for k, v in params.items())
+    extra = ", ".join(f"{symbol(k)} = {v:.3g}" for k, v in params.items())
     plot_root_locus(
         locus,
         ax=axs[0, 0],
-        rate_label=f"learning rate {symbols[LEARNING_RATE[law]]}",
+        rate_label=f"learning rate {symbol(LEARNING_RATE[law])}",
         title=f"{title or f'Root locus, pitch axis, {law} law'}\n(PE levels of combination {c}: "
         f"{extra})",
     )

@@ -30,7 +30,7 @@ def closed_loop_backend(spec: SweepSpec, spec_path: str | Path | None = None):
         raise SpecError(f"the closed loop (hafc_jax.closed_loop) is not available: {exc}") from None
     base = resolve_base(spec.base, spec_path)
     try:
-        config = load_config(base, overrides=dict(spec.overrides))
+        config = load_config(base, overrides=dict(spec.overrides), parse_strings=False)
     except (ValueError, TypeError, KeyError) as exc:
         raise SpecError(f"config {base}: {_one_line(exc)}") from None
     params = default_params(config)

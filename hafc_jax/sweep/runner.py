@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..parameters import CONDITION_FIELDS
 from . import budget
 from .chunking import (
     auto_batch_size,
@@ -64,7 +65,7 @@ def config_to_json(config) -> str:
 
 
 def batched_params(grid: Grid, base_params, combos: np.ndarray):
-    """LearningParams for the combinations ``combos``: swept fields from the grid, the others
+    """RunParams for the combinations ``combos``: swept fields from the grid, the others
     broadcast from ``base_params``; dtypes are the base's."""
     values = grid.values_at(combos)
     out = {}
@@ -81,7 +82,7 @@ def _check_axes(grid: Grid, base_params) -> None:
     known = tuple(_fields(base_params))
     for a in grid.axis_names:
         if a not in known:
-            raise SpecError(f"grid axis '{a}' is not a LearningParams field ({', '.join(known)})")
+            raise SpecError(f"grid axis '{a}' is not a run parameter ({', '.join(known)})")
 
 
 def run_sweep(
@@ -159,7 +160,14 @@ def run_sweep(
         # during its first trace (closed_loop_backend builds the plant eagerly beforehand;
         # jax.ensure_compile_time_eval() would make this safe for any function, at ~6x the
         # tracing time on the closed loop).
-        shapes = jax.eval_shape(lambda p: simulate_batch(config, p), one)
+        # The flight condition (eas_kt, altitude_ft, damage_case) decides the trim on the host:
+        # it stays concrete in the probe, everything else is traced for its shape.
+        fixed = {k: v for k, v in _fields(one).items() if k in CONDITION_FIELDS}
+
+        def probe(p):
+            return simulate_batch(config, p._replace(**fixed) if fixed else p)
+
+        shapes = jax.eval_shape(probe, one)
         per_run = tree_nbytes(shapes) // b0
         given = batch_size is not None
         if batch_size is None:

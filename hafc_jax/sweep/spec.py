@@ -1,7 +1,9 @@
 """Sweep specification: a TOML file parsed into a frozen, validated object.
 
 A spec names a base simulation configuration, optional overrides of it, and a grid over the
-batched scalars of ``LearningParams`` (the axis names are its field names)::
+run parameters of ``hafc_jax.parameters`` (learning rates, per-axis gains ``kp_q``, command,
+bounds, flight condition, damage case: the axis names are ``RunParams`` field names; ``kp``,
+``ki`` and ``ref_a`` set all three axes at once)::
 
     name = "fig04_direct_gamma"
     description = "Direct law, mu = 0, Gamma over decades (Figs. 4-5)"
@@ -45,24 +47,16 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-# LearningParams fields (docs/design.md). Kept here so that a spec can be validated before the
-# closed loop is imported; the runner checks them again against the real LearningParams.
-FLOAT_AXES = (
-    "gamma",
-    "mu",
-    "lam",
-    "eta",
-    "r",
-    "doublet_amplitude",
-    "delay_s",
-    "gyro_noise_std",
-)
-INT_AXES = ("damage_case", "seed")
-KNOWN_AXES = FLOAT_AXES + INT_AXES
-# Axes whose values are physically non-negative (learning rates, delays, noise levels).
-NONNEGATIVE_AXES = ("gamma", "mu", "lam", "eta", "r", "delay_s", "gyro_noise_std")
-# 0 is the undamaged aircraft, 1..6 NASA's damage cases (hafc_jax/data/gtm_t2/README.md).
-DAMAGE_CASES = range(0, 7)
+from .. import parameters as names
+
+# The run parameters (hafc_jax/parameters.py: one list for the spec, the closed loop, the
+# files and the plots). The spec is validated before the closed loop (JAX) is imported.
+KNOWN_AXES = names.RUN_FIELD_NAMES
+INT_AXES = names.INT_FIELDS
+FLOAT_AXES = names.FLOAT_FIELDS
+# a grid axis named for a per-axis group sets its three members together (zipped)
+GROUP_AXES = names.AXIS_GROUPS
+DAMAGE_CASES = names.DAMAGE_CASES
 
 _TOP_KEYS = ("name", "description", "base", "zip", "overrides", "grid", "output", "figure")
 
@@ -76,7 +70,7 @@ class _Frozen(BaseModel):
 
 
 class Axis(_Frozen):
-    """One grid axis: a LearningParams field and its values, in order."""
+    """One grid axis: a run parameter (hafc_jax.parameters) and its values, in order."""
 
     name: str
     values: tuple[float, ...]
@@ -207,14 +201,16 @@ def _axis_values(name: str, raw: Any, where: str) -> tuple[float, ...]:
         values = [_number(raw, w)]
     if not values:
         raise _fail(w, "axis is empty")
-    if name in NONNEGATIVE_AXES and min(values) < 0:
-        raise _fail(w, f"values must be >= 0, got {min(values)!r}")
-    if name in INT_AXES and any(v != int(v) for v in values):
+    if name in INT_AXES and any(not math.isfinite(v) or v != int(v) for v in values):
         raise _fail(w, f"values must be integers, got {values!r}")
     if name == "damage_case":
         bad = [int(v) for v in values if int(v) not in DAMAGE_CASES]
         if bad:
-            raise _fail(w, f"damage cases are 0 (undamaged) to 6, got {bad}")
+            raise _fail(w, f"{names.DAMAGE_CASE_TEXT}, got {bad}")
+    for v in values:  # the one rule of this parameter (config, --set and grid alike)
+        err = names.rule_error(name, int(v) if name in INT_AXES else v)
+        if err:
+            raise _fail(w, f"values {err}" if err.startswith("must") else err)
     return tuple(values)
 
 
@@ -241,17 +237,30 @@ def parse_spec(data: dict[str, Any], *, where: str = "", source_toml: str = "") 
     if not isinstance(grid, dict) or not grid:
         raise SpecError(f"{prefix}missing or empty [grid] table (give at least one axis)")
     axes = []
-    for name, raw in grid.items():
-        if name not in KNOWN_AXES:
-            raise _unknown_axis(name, where, KNOWN_AXES)
-        axes.append(
-            Axis(name=name, values=_axis_values(name, raw, prefix), integer=name in INT_AXES)
-        )
-
     groups = data.get("zip", [])
     if not isinstance(groups, list) or any(not isinstance(g, list) for g in groups):
         raise SpecError(
             f'{prefix}zip must be a list of lists of axis names, e.g. [["gamma", "mu"]]'
+        )
+    groups = [list(g) for g in groups]
+    for name, raw in grid.items():
+        if name in GROUP_AXES:  # kp = [...]: kp_p, kp_q, kp_r take the values together
+            members = GROUP_AXES[name]
+            clash = [m for m in members if m in grid]
+            if clash:
+                raise SpecError(f"{prefix}grid.{name} and grid.{clash[0]} both set {clash[0]}")
+            vals = _axis_values(members[0], raw, prefix)
+            axes += [Axis(name=m, values=vals) for m in members]
+            named = [g for g in groups if name in g]
+            for g in named:  # a zip group naming the stem zips its three members
+                g[g.index(name) : g.index(name) + 1] = list(members)
+            if not named:
+                groups.append(list(members))
+            continue
+        if name not in KNOWN_AXES:
+            raise _unknown_axis(name, where, KNOWN_AXES + tuple(GROUP_AXES))
+        axes.append(
+            Axis(name=name, values=_axis_values(name, raw, prefix), integer=name in INT_AXES)
         )
     seen: set[str] = set()
     lengths = {a.name: len(a.values) for a in axes}
@@ -307,44 +316,20 @@ def check_against_config(spec: SweepSpec, config) -> None:
 
     - ``delay_s`` above the config's ``delay_max_s``: the delay buffer is sized for it and
       would silently clip a longer delay.
-    - ``damage_case`` on ``plant = "linear"``: the plant has one set of damaged matrices, built
-      for the config's ``damage_case``; a run's value only switches them on (non-zero) or off
-      (0). Only 0 and the config's case are accepted.
-    - ``damage_case`` on ``plant = "gtm"`` with ``damage_onset_s <= 0``: every run starts in
-      the trim of the config's case; another case would start out of trim. Only the config's
-      case is accepted (set ``damage_onset_s > 0`` to sweep cases from the nominal trim).
 
-    Configs without these fields (test doubles) are not checked.
+    Every other run parameter, the flight condition and the damage case included, is a number
+    of the run: each run is trimmed at its own condition (closed_loop._numbers). Configs
+    without these fields (test doubles) are not checked.
     """
-    names = spec.axis_names
+    names_ = spec.axis_names
     delay_max = getattr(config, "delay_max_s", None)
-    if "delay_s" in names and delay_max is not None:
+    if "delay_s" in names_ and delay_max is not None:
         top = max(spec.axis("delay_s").values)
         if top > delay_max:
             raise SpecError(
                 f"grid.delay_s: value {top:g} exceeds the base config's delay_max_s = "
                 f"{delay_max:g} (the delay buffer would clip it; raise delay_max_s in "
                 "[overrides])"
-            )
-    plant, case = getattr(config, "plant", None), getattr(config, "damage_case", None)
-    if "damage_case" not in names or plant is None or case is None:
-        return
-    values = sorted({int(v) for v in spec.axis("damage_case").values})
-    if plant == "linear":
-        bad = [v for v in values if v not in (0, case)]
-        if bad:
-            raise SpecError(
-                f"grid.damage_case: {bad} on plant = 'linear', whose damaged matrices are "
-                f"the config's damage_case = {case}; only 0 (undamaged) and {case} mean "
-                "something (set damage_case in [overrides] for another case)"
-            )
-    elif getattr(config, "damage_onset_s", 1.0) <= 0:
-        bad = [v for v in values if v != case]
-        if bad:
-            raise SpecError(
-                f"grid.damage_case: {bad} with damage_onset_s <= 0, where every run starts in "
-                f"the trim of the config's damage_case = {case}; set damage_onset_s > 0 to "
-                "sweep damage cases from the nominal trim"
             )
 
 

@@ -1,0 +1,184 @@
+"""The closed loop as one ODE: plant, actuators, controller, adaptive laws, metric filters.
+
+``vector_field`` composes the parts (each owns one concept) and returns the time derivative of
+every state and the algebraic signals the observers read. Update order inside one evaluation
+(docs/controller.md): measure -> controller (reference model and error -> PI -> bases ->
+revised model -> inversion) -> delay -> actuators/plant -> adaptive-law derivatives (they use the
+actual surfaces, so no algebraic loop) -> metric filters and quadratures.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax.numpy as jnp
+from jax import Array
+
+from .. import control
+from ..aircraft.actuators import ActuatorParams, actuator_rate, saturated
+from . import _controller as controller
+from . import _laws as laws
+from ._delay import delayed_command
+from ._params import Params
+from ._structure import Structure
+
+
+class Quadratures(NamedTuple):
+    """Integrals accumulated as ODE states (so RK4 integrates them to 4th order)."""
+
+    ise: Array  # (3,) int omega_e^2 dt
+    hf_q: Array  # int (high-passed omega_e,q)^2 dt
+    energy_e: Array  # int (delta_e - delta_e,trim)^2 dt
+    hf_e: Array  # int (high-passed elevator)^2 dt
+    pe_beta: Array  # int over the PE window of beta_d^T beta_d
+    pe_theta: Array  # int over the PE window of Theta^T Theta
+
+
+class LoopState(NamedTuple):
+    plant: Any
+    surfaces: Array  # (3,) actual surface positions (actuator states), rad
+    omega_m: Array  # (3,) reference model
+    integral: Array  # (3,) int omega_e
+    W: Array  # (46, 3) direct weights
+    Phi: Array  # (n_theta, 3) indirect weights
+    R: Array  # (n_theta, n_theta) RLS covariance, or (0, 0)
+    accel_z: Array  # (3,) derivative filter state
+    hp: Array  # (2,) high-pass filter states [q error, elevator]
+    quad: Quadratures
+
+
+class StepContext(NamedTuple):
+    """Per-step inputs held over the RK4 stages."""
+
+    t_step: Array  # t_k
+    command: Array  # (3,) pilot command sampled at t_k (doublet) -- multisine is evaluated
+    damage_on: Array  # the plant's damage level held over the step
+    noise: Array  # (3,) gyro noise sample held over the step
+    buffer: Array  # (N, 3) past commands
+    u_step: Array  # (3,) command at t_k (set after the first stage)
+    in_window: Array  # PE window indicator at t_k
+
+
+class Signals(NamedTuple):
+    """Algebraic signals at one evaluation (for metrics and history)."""
+
+    omega: Array
+    omega_m: Array
+    x: Array
+    omega_e: Array
+    command: Array
+    u_cmd: Array
+    applied: Array
+    saturated: Array
+    ePb: Array
+    u_d: Array  # (3,) direct adaptive signal W_d^T beta_d (zero with the direct law off)
+
+    @classmethod
+    def zeros(cls) -> Signals:
+        v = jnp.zeros(3)
+        return cls(
+            omega=v, omega_m=v, x=v, omega_e=v, command=v, u_cmd=v, applied=v,
+            saturated=jnp.zeros(3, dtype=bool), ePb=v, u_d=v,
+        )  # fmt: skip
+
+
+def initial_state(structure: Structure, plant, params: Params) -> LoopState:
+    """The loop at t = 0: the plant at its trim, every controller state at zero, R(0) = r I."""
+    zero3 = jnp.zeros(3)
+    s0 = jnp.zeros(())
+    W, Phi, R = laws.init_weights(structure, params)
+    return LoopState(
+        plant=plant.init(params.plant), surfaces=params.model.surfaces_trim, omega_m=zero3,
+        integral=zero3, W=W, Phi=Phi, R=R, accel_z=zero3, hp=jnp.zeros(2),
+        quad=Quadratures(zero3, s0, s0, s0, s0, s0),
+    )  # fmt: skip
+
+
+def damage_level(plant, params: Params, t: Array) -> Array:
+    """The plant's damage blend at time t (held over a step)."""
+    reached = (t >= params.damage.onset_s).astype(jnp.float64)
+    return plant.damage_level(params.damage.case, reached)
+
+
+def actuator_params(params: Params) -> ActuatorParams:
+    a = params.actuation
+    return ActuatorParams(
+        time_constant=jnp.full(3, a.tau_s),
+        rate_limit=a.rate_limit,
+        lower=-a.position_limit,
+        upper=a.position_limit,
+    )
+
+
+def vector_field(
+    structure: Structure,
+    plant,
+    params: Params,
+    c: controller.Constants,
+    z: LoopState,
+    t: Array,
+    ctx: StepContext,
+    first_stage: Array,
+) -> tuple[LoopState, Signals]:
+    """d z / dt at stage time t (and the algebraic signals)."""
+    meas = plant.sense(params.plant, z.plant)  # no derivative: computed once, below
+    omega = meas.omega + ctx.noise
+    command = (
+        ctx.command
+        if structure.command == "doublet"
+        else controller.pilot_command(structure, params.command, params.gains.ref_a, t)
+    )
+    out = controller.output(
+        structure, params, c, meas, omega, command, z.omega_m, z.integral, z.W, z.Phi,
+        z.surfaces, ctx.damage_on, plant,
+    )  # fmt: skip
+
+    # transport delay and actuators (first_stage is traced: the RK4 stages run as a scan)
+    u_cmd = out.u_cmd
+    if structure.controller == "sampled":  # the command is held over the step
+        u_cmd = jnp.where(first_stage, u_cmd, ctx.u_step)
+    u_step = jnp.where(first_stage, u_cmd, ctx.u_step)
+    u_del = delayed_command(
+        u_cmd, t - ctx.t_step, u_step, ctx.buffer, params.disturbance.delay_s, structure.dt
+    )
+    act = actuator_params(params)
+    lim = params.actuation.position_limit
+    sat = saturated(act, u_del)
+    if structure.actuator == "first_order":
+        d_surf = actuator_rate(act, u_del, z.surfaces)
+        applied = z.surfaces
+    else:
+        applied = jnp.clip(u_del, -lim, lim)
+        d_surf = jnp.zeros(3)
+
+    d_plant = plant.derivative(params.plant, z.plant, applied, ctx.damage_on)
+    d_integral = control.integrator_derivative(out.omega_e, sat)
+
+    # adaptive laws
+    surf_dev = applied - params.model.surfaces_trim
+    Theta = control.indirect_regressor(out.basis_values, out.x_scale, omega, meas.x, surf_dev)
+    d_law = laws.derivatives(
+        structure, params, out, Theta, z.W, z.Phi, z.R, z.accel_z, omega, meas.x, surf_dev,
+        plant.rates(d_plant),
+    )  # fmt: skip
+
+    # metric filters and quadratures (high-pass of the q error and of the elevator)
+    elev_dev = applied[1] - params.model.surfaces_trim[1]
+    y_q = out.omega_e[1] - z.hp[0]
+    y_e = elev_dev - z.hp[1]
+    d_hp = c.hf_cutoff * jnp.stack([y_q, y_e])
+    w = ctx.in_window
+    d_quad = Quadratures(
+        ise=out.omega_e**2, hf_q=y_q**2, energy_e=elev_dev**2, hf_e=y_e**2,
+        pe_beta=w * jnp.sum(out.beta_d**2), pe_theta=w * jnp.sum(Theta**2),
+    )  # fmt: skip
+
+    dz = LoopState(
+        plant=d_plant, surfaces=d_surf, omega_m=out.d_omega_m, integral=d_integral, W=d_law.W,
+        Phi=d_law.Phi, R=d_law.R, accel_z=d_law.accel_z, hp=d_hp, quad=d_quad,
+    )  # fmt: skip
+    sig = Signals(
+        omega=meas.omega, omega_m=z.omega_m, x=meas.x, omega_e=out.omega_e, command=command,
+        u_cmd=u_cmd, applied=applied, saturated=sat, ePb=out.ePb, u_d=out.u_d,
+    )  # fmt: skip
+    return dz, sig

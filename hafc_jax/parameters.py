@@ -1,0 +1,138 @@
+"""The names of the engine, in one place: every per-run number, its unit, symbol and rule.
+
+A *run parameter* is a scalar that each run of a batch may have its own value of: the learning
+rates, the PI gains and the reference model per axis, the command, the actuator time constant,
+the disturbances, the divergence bounds, the metric settings, and the flight condition. They are
+the fields of ``hafc_jax.closed_loop.RunParams`` (in this order), the axis names of a sweep grid,
+the ``param_*`` columns of a results file, and the keys ``--set`` and the config TOML accept.
+
+This module imports neither JAX nor NumPy, so that the sweep spec, the CLI and the readers can
+use it without starting JAX. The closed loop, the sweep spec, the plotting labels and the CLI all
+read their names, symbols and validation rules from here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+# 0 is the undamaged aircraft, 1..6 NASA's damage cases (hafc_jax/data/gtm_t2/README.md).
+DAMAGE_CASES = range(0, 7)
+DAMAGE_CASE_TEXT = "damage cases are 0 (undamaged) to 6"
+AXES = ("p", "q", "r")  # roll, pitch and yaw rate: the per-axis suffixes of kp_p, ...
+SURFACES = ("aileron", "elevator", "rudder")
+TROPOPAUSE_FT = 36089.0  # the atmosphere model is the troposphere's (aircraft/atmosphere.py)
+
+# rules: what a value must satisfy wherever it enters (config, --set, grid, Python API)
+NONNEGATIVE = "nonnegative"  # finite and >= 0
+POSITIVE = "positive"  # finite and > 0
+FINITE = "finite"
+INTEGER = "integer"  # any integer (a seed)
+DAMAGE = "damage_case"  # an integer in DAMAGE_CASES
+ALTITUDE = "altitude"  # 0 <= h < tropopause
+
+
+@dataclass(frozen=True)
+class Field:
+    """One run parameter."""
+
+    name: str
+    group: str  # the sub-tree of closed_loop.Params it feeds
+    rule: str
+    unit: str
+    symbol: str  # the paper's symbol, for plots and tables
+    label: str  # a few words for a reader
+    integer: bool = False
+
+
+def _axes(stem: str, group: str, rule: str, unit: str, symbol: str, label: str) -> list[Field]:
+    return [
+        Field(f"{stem}_{a}", group, rule, unit, f"{symbol}_{a}", f"{label} ({a} axis)")
+        for a in AXES
+    ]
+
+
+RUN_FIELDS: tuple[Field, ...] = (
+    # learning rates (Eqs. (15), (17)-(18), (22)-(23))
+    Field("gamma", "learning", NONNEGATIVE, "", "Γ", "direct learning rate"),
+    Field("mu", "learning", NONNEGATIVE, "", "μ", "e-modification"),
+    Field("lam", "learning", NONNEGATIVE, "", "Λ", "Lyapunov indirect learning rate"),
+    Field("eta", "learning", NONNEGATIVE, "", "η", "indirect e-modification"),
+    Field("r", "learning", NONNEGATIVE, "", "R", "normalisation / RLS initial covariance"),
+    # PI gains and the reference model (Eqs. (5), (6), (9))
+    *_axes("kp", "gains", POSITIVE, "1/s", "K_p", "proportional gain"),
+    *_axes("ki", "gains", POSITIVE, "1/s^2", "K_i", "integral gain"),
+    *_axes("ref_a", "gains", POSITIVE, "rad/s", "a", "reference-model bandwidth"),
+    Field("direct_basis_gain", "gains", POSITIVE, "", "k_β", "overall factor on beta_d"),
+    Field("inversion_floor", "gains", NONNEGATIVE, "", "ε_inv", "Tikhonov floor / ||B*||_F"),
+    # command
+    Field("doublet_amplitude", "command", FINITE, "rad/s", "q_cmd", "doublet amplitude"),
+    Field("doublet_start_s", "command", NONNEGATIVE, "s", "t_0", "doublet start"),
+    Field("doublet_half_period_s", "command", POSITIVE, "s", "T/2", "doublet half period"),
+    Field("multisine_start_s", "command", NONNEGATIVE, "s", "t_ms", "multisine start"),
+    # actuators and sensors
+    Field("actuator_tau_s", "actuator", POSITIVE, "s", "τ", "actuator time constant"),
+    Field("accel_filter_tau_s", "actuator", POSITIVE, "s", "τ_f", "rate-derivative filter"),
+    # disturbances
+    Field("delay_s", "disturbance", NONNEGATIVE, "s", "delay (s)", "transport delay"),
+    Field("gyro_noise_std", "disturbance", NONNEGATIVE, "rad/s", "gyro noise σ", "gyro noise"),
+    Field("seed", "disturbance", INTEGER, "", "seed", "noise seed", integer=True),
+    # divergence bounds
+    Field("bound_rate", "bounds", POSITIVE, "rad/s", "|ω|max", "rate bound"),
+    Field("bound_angle", "bounds", POSITIVE, "rad", "|Δα|max", "alpha/beta deviation bound"),
+    Field("bound_speed_fraction", "bounds", POSITIVE, "", "|ΔV|/V0 max", "speed bound"),
+    Field("bound_weight", "bounds", POSITIVE, "", "||W||max", "weight-norm bound"),
+    # metrics
+    Field("hf_cutoff_factor", "monitor", POSITIVE, "", "k_HF", "HF cutoff / a_q"),
+    # flight condition and damage (the plant's numbers follow from these by trim)
+    Field("eas_kt", "condition", POSITIVE, "kt", "EAS", "equivalent airspeed"),
+    Field("altitude_ft", "condition", ALTITUDE, "ft", "h", "altitude"),
+    Field("damage_case", "condition", DAMAGE, "", "damage case", "damage case", integer=True),
+    Field("damage_onset_s", "condition", FINITE, "s", "t_dmg", "damage onset"),
+)
+FIELDS: dict[str, Field] = {f.name: f for f in RUN_FIELDS}
+RUN_FIELD_NAMES = tuple(FIELDS)
+INT_FIELDS = tuple(f.name for f in RUN_FIELDS if f.integer)
+FLOAT_FIELDS = tuple(f.name for f in RUN_FIELDS if not f.integer)
+# the fields that decide the plant's numbers (trim, linearisation) of a run
+CONDITION_FIELDS = ("eas_kt", "altitude_ft", "damage_case")
+# per-axis groups: a grid axis or --set key with the stem sets all three axes
+AXIS_GROUPS = {stem: tuple(f"{stem}_{a}" for a in AXES) for stem in ("kp", "ki", "ref_a")}
+
+
+# the analysis' persistent-excitation levels (Eqs. (29), (30), (62))
+ANALYSIS_SYMBOLS = {"alpha0": "α0", "alpha1": "α1", "gamma_pe": "γ"}
+
+
+def symbol(name: str) -> str:
+    """The paper's symbol of a run parameter or PE level (the name itself when there is none)."""
+    f = FIELDS.get(name)
+    return f.symbol if f else ANALYSIS_SYMBOLS.get(name, name)
+
+
+def rule_error(name: str, value) -> str | None:
+    """Why ``value`` (a Python number) is not allowed for run parameter ``name``, or None.
+
+    The one statement of every parameter's rule: config keys, ``--set``, grid axes and concrete
+    Python-API values are all checked here (``closed_loop.check_params`` applies it to arrays).
+    """
+    f = FIELDS[name]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return f"must be a number, got {value!r}"
+    if f.integer or f.rule in (INTEGER, DAMAGE):
+        if isinstance(value, float) and not (math.isfinite(value) and value == int(value)):
+            return f"must be an integer, got {value!r}"
+        if f.rule == DAMAGE and int(value) not in DAMAGE_CASES:
+            return f"{DAMAGE_CASE_TEXT}, got {value!r}"
+        if not -(2**31) <= int(value) < 2**31:
+            return f"must fit a 32-bit integer, got {value!r}"
+        return None
+    if not math.isfinite(value):
+        return f"must be finite, got {value!r}"
+    if f.rule == NONNEGATIVE and not value >= 0:
+        return f"must be >= 0, got {value!r}"
+    if f.rule == POSITIVE and not value > 0:
+        return f"must be > 0, got {value!r}"
+    if f.rule == ALTITUDE and not 0.0 <= value < TROPOPAUSE_FT:
+        return f"must lie in the troposphere, 0 <= altitude_ft < {TROPOPAUSE_FT:g}, got {value!r}"
+    return None
