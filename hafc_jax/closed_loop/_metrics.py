@@ -7,18 +7,14 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
+from .. import parameters as _names
 from ..control._direct import safe_norm
 
 STATUS_OK = 0
 STATUS_DIVERGED = 1
 STATUS_NONFINITE = 2
 STATUS_TRIM_FAILED = 3  # the run's flight condition does not trim: nothing was simulated
-STATUS_NAMES = {
-    STATUS_OK: "ok",
-    STATUS_DIVERGED: "diverged",
-    STATUS_NONFINITE: "non-finite",
-    STATUS_TRIM_FAILED: "trim failed",
-}
+STATUS_NAMES = _names.STATUS_NAMES  # the one table (hafc_jax/parameters.py)
 
 
 class Metrics(NamedTuple):
@@ -40,6 +36,12 @@ class Metrics(NamedTuple):
     pe_alpha1: Array  # (3,) Eq. (62) window mean of Theta^T Theta (shared by the axes)
     pe_gamma: Array  # (3,) Eq. (29) window sup of |(e^T P b)_i| per axis
     pe_gamma_norm: Array  # Eq. (29) window sup of the full 2-norm ||e^T P b|| (all axes)
+    # divergence seen by a gradient (issue 9, hafc_jax/tuning/objective.py): the bound usage
+    # u = max(|omega|/bound_rate, |dalpha|, |dbeta|/bound_angle, |dV|/(frac V0), ||W||, ||Phi||
+    # /bound_weight) at the step times while ok (u > 1 is a failure), and its smooth barrier
+    bound_usage_peak: Array  # max u
+    bound_barrier: Array  # sum over ok steps of dt max(0, u - BARRIER_START)^2, s
+    elevator_energy: Array  # int (delta_e - delta_e,trim)^2 dt, rad^2 s (a control effort)
 
 
 class History(NamedTuple):
@@ -80,6 +82,12 @@ class Accumulators(NamedTuple):
     gamma_norm_sup: Array
     window_steps: Array
     failure_time: Array
+    usage_peak: Array
+    barrier: Array
+
+
+# the bound usage above which bound_barrier grows (a fraction of every divergence bound)
+BARRIER_START = 0.5
 
 
 def init_accumulators() -> Accumulators:
@@ -87,6 +95,7 @@ def init_accumulators() -> Accumulators:
     return Accumulators(
         max_abs_error=jnp.zeros(3), saturated_steps=z, wd_peak=z, phi_peak=z,
         gamma_sup=jnp.zeros(3), gamma_norm_sup=z, window_steps=z, failure_time=jnp.asarray(jnp.inf),
+        usage_peak=z, barrier=z,
     )  # fmt: skip
 
 
@@ -95,11 +104,22 @@ def safe_ratio(num: Array, den: Array) -> Array:
 
 
 def observe(
-    acc: Accumulators, W: Array, Phi: Array, sig, was_ok, now_ok, in_window, t_next
+    acc: Accumulators,
+    W: Array,
+    Phi: Array,
+    sig,
+    was_ok,
+    now_ok,
+    in_window,
+    t_next,
+    usage=0.0,
+    dt=0.0,
 ) -> Accumulators:
     """The running maxima and counters after one step, from the state and signals at t_k
-    (counted only while the run was ok; a failure stamps its time)."""
+    (counted only while the run was ok; a failure stamps its time). ``usage``: the bound
+    usage at t_k (``_simulate.bound_usage``), ``dt`` the step (for the barrier)."""
     upd = was_ok
+    excess = jnp.maximum(usage - BARRIER_START, 0.0)
     win = upd & (in_window > 0)
     return Accumulators(
         max_abs_error=jnp.where(
@@ -114,6 +134,8 @@ def observe(
         ),
         window_steps=acc.window_steps + jnp.where(upd, in_window, 0.0),
         failure_time=jnp.where(was_ok & ~now_ok, t_next, acc.failure_time),
+        usage_peak=jnp.where(upd, jnp.maximum(acc.usage_peak, usage), acc.usage_peak),
+        barrier=acc.barrier + jnp.where(upd, dt * excess**2, 0.0),
     )
 
 
@@ -137,4 +159,7 @@ def finalize(acc: Accumulators, q, W, Phi, status, dt: float, indirect_error) ->
         pe_alpha1=jnp.full(3, q.pe_theta / window),
         pe_gamma=acc.gamma_sup,
         pe_gamma_norm=acc.gamma_norm_sup,
+        bound_usage_peak=acc.usage_peak,
+        bound_barrier=acc.barrier,
+        elevator_energy=q.energy_e,
     )

@@ -69,6 +69,19 @@ def _within_bounds(params: Params, z: LoopState, x: Array, omega: Array) -> Arra
     return ok
 
 
+def bound_usage(params: Params, z: LoopState, x: Array, omega: Array) -> Array:
+    """The largest fraction of a divergence bound in use (> 1: outside, ``_within_bounds``)."""
+    b = params.bounds
+    V0 = params.model.scales.speed_trim
+    return jnp.max(
+        jnp.concatenate([
+            jnp.abs(omega) / b.rate, jnp.abs(x[1:]) / b.angle,
+            jnp.stack([jnp.abs(x[0]) / (b.speed_fraction * V0), safe_norm(z.W) / b.weight,
+                       safe_norm(z.Phi) / b.weight]),
+        ])
+    )  # fmt: skip
+
+
 def _indirect_error(s: Structure, plant, params: Params, Phi: Array) -> Array:
     """||Phi^T - [dA1 dA2 dB]||_F / ||[dA1 dA2 dB]||_F at the end (reduced basis only; the
     plant says what the truth is and whether it is known: nan otherwise)."""
@@ -143,7 +156,8 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
         z_next = tmap(lambda a, b: jnp.where(now_ok, a, b), z_new, z)
         buf_next = jnp.where(now_ok, buf_new, buf)
         status_next = jnp.where(was_ok, code, status).astype(jnp.int32)
-        acc_next = observe(acc, z.W, z.Phi, s1, was_ok, now_ok, in_window, t + dt)
+        usage = bound_usage(params, z, s1.x, s1.omega)
+        acc_next = observe(acc, z.W, z.Phi, s1, was_ok, now_ok, in_window, t + dt, usage, dt)
         out = History(
             t=t, omega=s1.omega, omega_ref=s1.omega_m, x=s1.x, surfaces=s1.applied,
             command=s1.command,
