@@ -29,6 +29,19 @@ import numpy as np
 
 from .transition import LAWS
 
+
+def _xp(*values):
+    """jax.numpy if any value is a JAX array (or tracer), else NumPy: the PE inputs may come
+    from a traced run, so the predicted margins can be differentiated back to it (issue 9)."""
+    import jax
+
+    if any(isinstance(v, jax.Array) for v in values):
+        import jax.numpy as jnp
+
+        return jnp
+    return np
+
+
 GAMMA_MODES = ("norm", "axis_max", "per_axis")
 DEFAULT_GAMMA_MODE = "norm"  # hafc analyze and the sweep root-locus figure
 
@@ -54,16 +67,22 @@ def analysis_law(direct: bool, indirect: str) -> str:
 def pe_levels(pe_alpha0, pe_alpha1, pe_gamma, *, gamma_mode: str = DEFAULT_GAMMA_MODE) -> dict:
     """Metrics ``(N, 3)`` -> ``{"alpha0", "alpha1", "gamma_pe"}`` each ``(N, 3)`` float64.
 
-    See the module docstring for ``gamma_mode``. NaN stays NaN (not-run rows).
+    See the module docstring for ``gamma_mode``. NaN stays NaN (not-run rows). JAX arrays
+    (traced or not) give JAX arrays, so the levels of a traced run can be differentiated
+    through; NumPy inputs give NumPy arrays, as before.
     """
     if gamma_mode not in GAMMA_MODES:
         raise ValueError(f"unknown gamma_mode {gamma_mode!r}; expected one of {GAMMA_MODES}")
-    a0, a1, g = (np.atleast_2d(np.asarray(v, np.float64)) for v in (pe_alpha0, pe_alpha1, pe_gamma))
+    xp = _xp(pe_alpha0, pe_alpha1, pe_gamma)
+    a0, a1, g = (xp.atleast_2d(xp.asarray(v, np.float64)) for v in (pe_alpha0, pe_alpha1, pe_gamma))
     if gamma_mode == "norm":
-        g = np.broadcast_to(np.sqrt(np.sum(g**2, axis=-1, keepdims=True)), g.shape)
+        g = xp.broadcast_to(xp.sqrt(xp.sum(g**2, axis=-1, keepdims=True)), g.shape)
     elif gamma_mode == "axis_max":
-        g = np.broadcast_to(np.max(g, axis=-1, keepdims=True), g.shape)
+        g = xp.broadcast_to(xp.max(g, axis=-1, keepdims=True), g.shape)
     shape = np.broadcast_shapes(a0.shape, a1.shape, g.shape)
+    if xp is not np:
+        return {"alpha0": xp.broadcast_to(a0, shape), "alpha1": xp.broadcast_to(a1, shape),
+                "gamma_pe": xp.broadcast_to(g, shape)}  # fmt: skip
     return {k: np.ascontiguousarray(np.broadcast_to(v, shape)) for k, v in
             (("alpha0", a0), ("alpha1", a1), ("gamma_pe", g))}  # fmt: skip
 
@@ -74,23 +93,24 @@ def learning_inputs(params: dict, law: str) -> dict:
     The analysis reads ``r`` as the normalisation weight ``R`` of (17)-(18) for the indirect
     law and as the RLS covariance, frozen at its initial value ``R(0) = r I``, for hybrid RLS
     (the analysis is for a constant ``R``; (23) makes it decrease). Returned arrays ``(N, 1)``
-    broadcast against the ``(N, 3)`` axes.
+    broadcast against the ``(N, 3)`` axes. JAX arrays (traced or not) give JAX arrays.
     """
     if law not in LAWS:
         raise ValueError(f"unknown law {law!r}; expected one of {LAWS}")
+    xp = _xp(*(params.get(k, 0.0) for k in ("gamma", "mu", "lam", "r")))
     out = {}
     for k in ("gamma", "mu", "lam", "r"):
-        v = np.asarray(params.get(k, 0.0), np.float64)
+        v = xp.asarray(params.get(k, 0.0), np.float64)
         out[k] = v.reshape(-1, 1) if v.ndim else v
     if law == "indirect":
-        out["gamma"] = np.zeros_like(out["gamma"])
-        out["mu"] = np.zeros_like(out["mu"])
+        out["gamma"] = xp.zeros_like(out["gamma"])
+        out["mu"] = xp.zeros_like(out["mu"])
     else:
-        out["lam"] = np.zeros_like(out["lam"])
+        out["lam"] = xp.zeros_like(out["lam"])
         if law == "direct":
-            out["r"] = np.zeros_like(out["r"])
+            out["r"] = xp.zeros_like(out["r"])
         else:
-            out["mu"] = np.zeros_like(out["mu"])  # (72) is the direct law with mu = 0
+            out["mu"] = xp.zeros_like(out["mu"])  # (72) is the direct law with mu = 0
     return out
 
 

@@ -22,10 +22,21 @@ feedback), checked against it in ``tests/test_analysis_margins.py``:
 - Ties are broken towards the lowest frequency.
 
 Everything runs in one jitted call on the CPU device (the eigensolver is CPU-only).
+
+Derivatives (issue 9): the margins are differentiable in the coefficients, in forward and
+reverse mode, by implicit differentiation at each crossover (a ``custom_jvp``; the values are
+those of the plain computation). At a gain crossover ``F(w) = |num(jw)|^2 - |den(jw)|^2 = 0``
+moves by ``dw = -(dF/dnum dnum + dF/dden dden) / (dF/dw)``; the phase there, the phase margin
+and ``DM = PM (pi/180) / w`` follow by the chain rule. A phase crossover moves the same way along
+``Im(num(jw) conj(den(jw))) = 0`` (the one at ``w = 0`` stays), and ``GM = 1/|L(jw)|``. Which
+crossover sets a margin does not change under a small perturbation, so the derivative is that of
+the selected one; a missing crossover (nan) or an infinite margin has derivative 0; a tangency
+(``dF/dw = 0``) has none (0 is returned).
 """
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -64,7 +75,7 @@ def _eval(num, den, w):
     return poly_val(num, s0), poly_val(den, s0)
 
 
-def _margins_core(num, den):
+def _margins_values(num, den):
     d = num.shape[-1] - 1
     # ---- gain crossovers: |L(jw)| = 1
     wc = _real_nonneg_sqrt(companion_roots_jnp(magnitude_polynomial(num, den)), strict=True)
@@ -117,10 +128,92 @@ def _margins_core(num, den):
     gm = jnp.where(all_inf, jnp.inf, pick(gm_all, i_gm))
     wpc = jnp.where(all_inf, jnp.nan, pick(wp, i_gm))
 
+    picks = (i_pm, i_dm, i_gm, has_c, all_inf)
+    return (gm, pm, dm, wpc, wgc, wdm, wc, pm_all, dm_all, wp, gm_all), picks
+
+
+def _tangents(num, den, dnum, dden, wc, wp, picks):
+    """Tangents of the margins' floats from those of the coefficients (implicit function)."""
+    i_pm, i_dm, i_gm, has_c, all_inf = picks
+
+    def lval(n, d_, w):
+        nv, dv = _eval(n, d_, w)
+        return nv, dv
+
+    def mag(n, d_, w):
+        nv, dv = lval(n, d_, w)
+        return jnp.abs(nv) ** 2 - jnp.abs(dv) ** 2
+
+    def cross(n, d_, w):
+        nv, dv = lval(n, d_, w)
+        return jnp.imag(nv * jnp.conj(dv))
+
+    def ratio(n, d_, w):
+        nv, dv = lval(n, d_, w)
+        return nv / jnp.where(dv == 0, 1.0, dv)
+
+    def moved(f, w, valid):
+        ws = jnp.where(valid, w, 1.0)
+        _, f_p = jax.jvp(lambda n, d_: f(n, d_, ws), (num, den), (dnum, dden))
+        _, f_w = jax.jvp(lambda x: f(num, den, x), (ws,), (jnp.ones_like(ws),))
+        ok = valid & (f_w != 0)
+        return ws, jnp.where(ok, -f_p / jnp.where(ok, f_w, 1.0), 0.0)
+
+    def rel_change(w, dw, valid):  # dL / L at a crossover that moves by dw
+        ws = jnp.where(valid, w, 1.0)
+        lv, dl = jax.jvp(ratio, (num, den, ws), (dnum, dden, dw))
+        return jnp.where(valid & (lv != 0), dl / jnp.where(lv != 0, lv, 1.0), 0.0)
+
+    vc = ~jnp.isnan(wc)
+    wcs, dwc = moved(mag, wc, vc)
+    rc = rel_change(wc, dwc, vc)
+    dpm_all = jnp.where(vc, jnp.degrees(jnp.imag(rc)), 0.0)
+    pm_all = jnp.remainder(jnp.degrees(jnp.angle(ratio(num, den, wcs))), 360.0) - 180.0
+    dm_all = jnp.radians(jnp.remainder(pm_all, 360.0)) / wcs
+    ddm_all = jnp.where(vc, jnp.radians(dpm_all) / wcs - dm_all / wcs * dwc, 0.0)
+    vp = ~jnp.isnan(wp) & (wp > 0)
+    _, dwp = moved(cross, wp, vp)
+    rp = rel_change(wp, dwp, ~jnp.isnan(wp))
+    mag_p = jnp.abs(ratio(num, den, jnp.where(jnp.isnan(wp), 1.0, wp)))
+    fin = ~jnp.isnan(wp) & (mag_p > 0)
+    dgm_all = jnp.where(fin, -jnp.real(rp) / jnp.where(fin, mag_p, 1.0), 0.0)
+
+    def pick(a, i):
+        return jnp.take_along_axis(a, i[..., None], axis=-1)[..., 0]
+
+    zero = jnp.zeros(has_c.shape)
+    dgm = jnp.where(all_inf, zero, pick(dgm_all, i_gm))
+    dwpc = jnp.where(all_inf, zero, pick(dwp, i_gm))
+    dpm = jnp.where(has_c, pick(dpm_all, i_pm), zero)
+    dwgc = jnp.where(has_c, pick(dwc, i_pm), zero)
+    ddm = jnp.where(has_c, pick(ddm_all, i_dm), zero)
+    dwdm = jnp.where(has_c, pick(dwc, i_dm), zero)
+    return (dgm, dpm, ddm, dwpc, dwgc, dwdm, dwc, dpm_all, ddm_all, dwp, dgm_all)
+
+
+@jax.custom_jvp
+def _margin_floats(num, den):
+    return _margins_values(num, den)[0]
+
+
+@_margin_floats.defjvp
+def _margin_floats_jvp(primals, tangents):
+    num, den = primals
+    dnum, dden = tangents
+    out, picks = _margins_values(num, den)
+    wc, wp = out[6], out[9]
+    return out, _tangents(num, den, dnum, dden, wc, wp, picks)
+
+
+def _margins_core(num, den):
+    gm, pm, dm, wpc, wgc, wdm, wc, pm_all, dm_all, wp, gm_all = _margin_floats(num, den)
     # ---- closed loop (unit negative feedback): roots of den + num
-    cl = companion_roots_jnp(den + num)
+    cl = companion_roots_jnp(jax.lax.stop_gradient(den + num))
     stable = jnp.all(jnp.isnan(cl) | (jnp.real(cl) < 0), axis=-1) & jnp.any(den + num != 0, -1)
     return Margins(gm, pm, dm, wpc, wgc, wdm, stable, wc, pm_all, dm_all, wp, gm_all)
+
+
+margins_traced = _margins_core  # the pure function (jit/vmap/grad inside a larger trace)
 
 
 _margins_cpu = on_cpu(_margins_core)
