@@ -1,0 +1,117 @@
+"""Scalar objectives from a run's metrics, and the traced quantities a tuner constrains.
+
+``objective_value`` is the one definition of the objective: ``simulate``'s metrics and the
+gradient functions (``gradient.py``) both go through it, so a run has one value
+(tests/test_tuning_objective.py).
+
+Divergence a gradient can see (issue 9 item 2). A run that leaves its bounds freezes at the
+failure time ``t_f``, so its ISE stops growing: without more, a descent prefers divergence (the
+ISE falls from 2.34 at Gamma = 1e5 to 4.9e-3 at 1e9). The objective adds
+
+- ``divergence_penalty * (T - t_f) / T`` for a failed run (status 1 or 2; 0 when ok): the earlier
+  the failure, the larger; a run that never fails pays nothing;
+- ``barrier_weight * bound_barrier``: ``sum dt max(0, u - 0.5)^2`` over the ok steps, with ``u``
+  the largest fraction of any divergence bound in use (``Metrics.bound_usage_peak``); it grows
+  smoothly as the run approaches its bounds, before any is crossed, and is what the gradient
+  of a near-diverging (and of a diverged) run sees: ``t_f`` is piecewise constant in the
+  parameters, its derivative 0.
+
+So among runs that fail, the objective is larger the earlier they fail (and the harder they
+pressed their bounds before), and a failing run is worse than the ok run just before the edge
+as long as the penalty exceeds the tracking term (default 1.0 (rad/s)^2 s: 50x the ISE without
+adaptation on the damaged GTM).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+
+from ..analysis.excitation import analysis_law, learning_inputs, pe_levels
+from ..analysis.loops import loop_plant_input
+from ..analysis.margins import margins_traced
+from ..analysis.transition import law_coupling
+from ..closed_loop._metrics import STATUS_DIVERGED, STATUS_NONFINITE
+
+AXIS_Q = 1
+
+
+@dataclass(frozen=True)
+class Objective:
+    """J = sum_i w_i ISE_i + effort * int (delta_e - trim)^2 + hf * HF fraction
+    + barrier_weight * bound_barrier + divergence_penalty * (T - t_f)/T [failed]."""
+
+    ise_weights: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    effort_weight: float = 0.0
+    hf_weight: float = 0.0
+    barrier_weight: float = 1.0
+    divergence_penalty: float = 1.0
+
+
+def failed(metrics):
+    """1.0 for a run that left its bounds or went non-finite (not for a trim failure)."""
+    st = metrics.status
+    return ((st == STATUS_DIVERGED) | (st == STATUS_NONFINITE)).astype(jnp.float64)
+
+
+def remaining_fraction(metrics, horizon_s: float):
+    """(T - t_f)/T of a failed run, 0 for an ok run."""
+    tf = jnp.where(jnp.isfinite(metrics.failure_time_s), metrics.failure_time_s, horizon_s)
+    return failed(metrics) * jnp.clip((horizon_s - tf) / horizon_s, 0.0, 1.0)
+
+
+def objective_value(objective: Objective, metrics, horizon_s: float):
+    """The objective of one run (or a batch: leaves with a leading axis)."""
+    w = jnp.asarray(objective.ise_weights, jnp.float64)
+    j = jnp.sum(w * metrics.ise, axis=-1)
+    if objective.effort_weight:
+        j = j + objective.effort_weight * metrics.elevator_energy
+    if objective.hf_weight:
+        j = j + objective.hf_weight * metrics.hf_fraction
+    j = j + objective.barrier_weight * metrics.bound_barrier
+    return j + objective.divergence_penalty * remaining_fraction(metrics, horizon_s)
+
+
+def predicted_margins(metrics, run, law: str, axis: int = AXIS_Q):
+    """The analysis' predicted delay margin (s) and phase margin (deg) of ``axis`` at the plant
+    input (``analysis.loop_plant_input``, the ``plant_*`` margins of ``analyze_batch``) from the
+    learning rates of ``run`` (RunParams) and the PE levels the run measured; traceable (one
+    run: scalar leaves)."""
+    pe = pe_levels(metrics.pe_alpha0, metrics.pe_alpha1, metrics.pe_gamma)
+    li = learning_inputs({k: getattr(run, k) for k in ("gamma", "mu", "lam", "r")}, law)
+    g, c = law_coupling(
+        law, gamma=li["gamma"], mu=li["mu"], lam=li["lam"], r=li["r"], alpha0=pe["alpha0"],
+        alpha1=pe["alpha1"], gamma_pe=pe["gamma_pe"],
+    )  # fmt: skip
+    kp = jnp.stack([run.kp_p, run.kp_q, run.kp_r])
+    ki = jnp.stack([run.ki_p, run.ki_q, run.ki_r])
+    m = margins_traced(*loop_plant_input(kp, ki, g, c))
+    return m.delay_margin_s[0, axis], m.phase_margin_deg[0, axis]
+
+
+def _dm(ctx):
+    return predicted_margins(ctx["metrics"], ctx["run"], ctx["law"])[0]
+
+
+def _pm(ctx):
+    return predicted_margins(ctx["metrics"], ctx["run"], ctx["law"])[1]
+
+
+# the traced scalars a gradient function can return (ctx: metrics, run, objective, horizon, law)
+QUANTITIES = {
+    "objective": lambda ctx: objective_value(ctx["objective"], ctx["metrics"], ctx["horizon"]),
+    "delay_margin_s": _dm,  # predicted, pitch axis, plant input
+    "phase_margin_deg": _pm,
+    "hf_fraction": lambda ctx: ctx["metrics"].hf_fraction,
+    "ise_q": lambda ctx: ctx["metrics"].ise[AXIS_Q],
+}
+MARGIN_QUANTITIES = ("delay_margin_s", "phase_margin_deg")
+
+
+def law_of(structure) -> str | None:
+    """The analysis law of a structure, or None where the paper has none."""
+    try:
+        return analysis_law(structure.direct, structure.indirect)
+    except ValueError:
+        return None
