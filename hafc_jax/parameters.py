@@ -23,6 +23,9 @@ AXES = ("p", "q", "r")  # roll, pitch and yaw rate: the per-axis suffixes of kp_
 SURFACES = ("aileron", "elevator", "rudder")
 TROPOPAUSE_FT = 36089.0  # the atmosphere model is the troposphere's (aircraft/atmosphere.py)
 
+# a run's status (closed_loop.Metrics.status; -1 in a results file: not run yet)
+STATUS_NAMES = {0: "ok", 1: "diverged", 2: "non-finite", 3: "trim failed"}
+
 # rules: what a value must satisfy wherever it enters (config, --set, grid, Python API)
 NONNEGATIVE = "nonnegative"  # finite and >= 0
 POSITIVE = "positive"  # finite and > 0

@@ -138,3 +138,100 @@ def test_batch_of_1e5_in_one_call():
     idx = rng.integers(0, n, 5)
     worst, _ = _check(num[idx], den[idx])
     assert worst < 1e-6
+
+
+# ---- derivatives (issue 9 item 3): custom_jvp, implicit differentiation at the crossovers
+
+_SMOOTH_FIELDS = ("gain_margin", "phase_margin_deg", "delay_margin_s", "phase_crossover_freq",
+                  "gain_crossover_freq", "delay_margin_freq")  # fmt: skip
+
+
+def _along(nums, dens, vn, vd, field):
+    import jax.numpy as jnp
+
+    def f(t):
+        return getattr(margins(nums + t[:, None] * vn, dens + t[:, None] * vd), field)
+
+    return f, jnp.zeros(nums.shape[0])
+
+
+def test_margin_derivatives_against_central_differences():
+    """Forward (jvp) and reverse (vjp) derivatives of every margin and crossover frequency along
+    random coefficient directions, against central differences, on the random systems above.
+    Points where the margin is not differentiable (a switch of the selected crossover, a
+    crossover appearing or vanishing within the step) are recognised by two difference steps
+    disagreeing and left out; at least half of the finite entries must remain."""
+    import jax
+
+    nums, dens, _ = _random_systems(400, seed=11)
+    rng = np.random.default_rng(5)
+    vn = rng.normal(size=nums.shape) * (nums != 0) * np.abs(nums)
+    vd = rng.normal(size=dens.shape) * (dens != 0) * np.abs(dens)
+    h = 1e-6
+    checked = 0
+    for field in _SMOOTH_FIELDS:
+        f, t0 = _along(nums, dens, vn, vd, field)
+        y0 = np.asarray(f(t0))
+        _, fwd = jax.jvp(f, (t0,), (np.ones_like(t0),))
+        _, pull = jax.vjp(f, t0)
+        (rev,) = pull(np.ones_like(y0))
+        fwd, rev = np.asarray(fwd), np.asarray(rev)
+        fd1 = (np.asarray(f(t0 + h)) - np.asarray(f(t0 - h))) / (2 * h)
+        fd2 = (np.asarray(f(t0 + h / 2)) - np.asarray(f(t0 - h / 2))) / h
+        assert np.all(np.isfinite(fwd)) and np.all(np.isfinite(rev)), field
+        np.testing.assert_allclose(rev, fwd, rtol=1e-12, atol=0)
+        finite = np.isfinite(y0)
+        assert np.all(fwd[~finite] == 0), field  # no crossover / infinite margin: 0
+        smooth = finite & np.isfinite(fd1) & (np.abs(fd1 - fd2) <= 1e-6 * (np.abs(fd1) + 1e-9))
+        assert smooth.sum() >= 0.5 * finite.sum() and smooth.sum() > 20, (field, smooth.sum())
+        err = np.abs(fwd[smooth] - fd1[smooth]) / np.maximum(np.abs(fd1[smooth]), 1e-8)
+        assert np.max(err) <= 1e-5, (field, np.max(err))
+        checked += int(smooth.sum())
+    assert checked > 500
+
+
+def test_delay_margin_gradient_of_the_learning_rate_is_finite_in_reverse_mode():
+    """The issue's case: reverse mode through margins gave NaN; now both modes give the
+    derivative that central differences give."""
+    import jax
+
+    def dm(g):
+        return margins(*loop_direct(12.0, 36.0, g, 0.0, 1.0, 1.0)).delay_margin_s
+
+    fd = (dm(100.0 + 1e-4) - dm(100.0 - 1e-4)) / 2e-4
+    for d in (jax.grad(dm)(100.0), jax.jacfwd(dm)(100.0)):
+        assert np.isfinite(d)
+        assert float(d) == pytest.approx(float(fd), rel=1e-6)
+    assert float(fd) == pytest.approx(-0.4103, abs=1e-4)  # the value the issue measured
+
+
+def test_pe_inputs_accept_jax_arrays_and_keep_numpy_values():
+    import jax
+    import jax.numpy as jnp
+
+    from hafc_jax.analysis.excitation import learning_inputs, pe_levels
+
+    a0, a1 = np.array([[0.2, 0.2, 0.2]]), np.array([[1.5, 1.5, 1.5]])
+    g = np.array([[0.1, 0.3, 0.2]])
+    for mode in ("norm", "axis_max", "per_axis"):
+        ref = pe_levels(a0, a1, g, gamma_mode=mode)
+        got = pe_levels(jnp.asarray(a0), jnp.asarray(a1), jnp.asarray(g), gamma_mode=mode)
+        assert all(isinstance(v, np.ndarray) for v in ref.values())
+        for k in ref:
+            np.testing.assert_array_equal(np.asarray(got[k]), ref[k])
+    for law in ("direct", "indirect", "hybrid_rls"):
+        p = {"gamma": np.array([10.0, 20.0]), "mu": np.array([0.1, 0.2]),
+             "lam": np.array([1.0, 2.0]), "r": np.array([3.0, 4.0])}  # fmt: skip
+        ref = learning_inputs(p, law)
+        got = learning_inputs({k: jnp.asarray(v) for k, v in p.items()}, law)
+        for k in ref:
+            np.testing.assert_array_equal(np.asarray(got[k]), ref[k])
+
+    # and the predicted plant-input delay margin differentiates back to the PE level
+    def dm(alpha0):
+        pe = pe_levels(alpha0 * jnp.ones((1, 3)), jnp.ones((1, 3)), 0.1 * jnp.ones((1, 3)))
+        num, den = loop_plant_input(12.0, 36.0, 1e3 * pe["alpha0"], 0.0)
+        return margins(num, den).delay_margin_s[0, 1]
+
+    fd = (dm(0.2 + 1e-7) - dm(0.2 - 1e-7)) / 2e-7
+    assert float(jax.grad(dm)(0.2)) == pytest.approx(float(fd), rel=1e-6)

@@ -88,7 +88,7 @@ SPECS = {  # name: (spec text, needle)
     "linspace pair": ('name="b"\nbase="x"\n[grid]\ngamma={linspace=[0,1]}\n', "takes [start"),
     "logspace overflow": (
         'name="b"\nbase="x"\n[grid]\ngamma={logspace=[1,400,3]}\n',
-        "values are not finite",
+        "values must be finite",  # the rule of hafc_jax.parameters, checked at parse time
     ),
     "both generators": (
         'name="b"\nbase="x"\n[grid]\ngamma={logspace=[0,1,2],linspace=[0,1,2]}\n',

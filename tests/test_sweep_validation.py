@@ -60,24 +60,15 @@ def test_delay_above_the_buffer_is_refused_with_axis_value_and_limit():
     check_against_config(_spec("delay_s = [0.0, 0.5]"), _config(LINEAR, delay_max_s=0.5))
 
 
-def test_damage_case_on_the_linear_plant_only_switches_the_configs_case():
-    config = _config(LINEAR)
-    assert config.plant == "linear"
-    case = config.damage_case
-    check_against_config(_spec(f"damage_case = [0, {case}]"), config)
-    other = 1 if case != 1 else 2
-    with pytest.raises(SpecError, match=rf"grid\.damage_case: \[{other}\] on plant = 'linear'"):
-        check_against_config(_spec(f"damage_case = [0, {other}]"), config)
-
-
-def test_damage_case_on_the_gtm_needs_an_onset_to_start_in_a_common_trim():
-    config = _config(GTM, damage_onset_s=0.0)
-    case = config.damage_case
-    with pytest.raises(SpecError, match=r"damage_onset_s <= 0"):
-        check_against_config(_spec("damage_case = [0, 1]", GTM), config)
-    check_against_config(_spec(f"damage_case = {case}", GTM), config)
-    # from the nominal trim with a later onset, every case is a meaningful run
+def test_damage_case_grids_are_accepted_on_both_plants():
+    # Issue 7: each run is trimmed (and, on the linear plant, linearised) at its own damage
+    # case, so a damage-case axis is a sweep like any other (it used to be refused for cases
+    # other than the config's; tests/test_closed_loop_structure.py checks the runs themselves)
+    check_against_config(_spec("damage_case = [0, 1, 4]"), _config(LINEAR))
+    check_against_config(_spec("damage_case = [0, 1, 5]", GTM), _config(GTM, damage_onset_s=0.0))
     check_against_config(_spec("damage_case = [0, 1, 5]", GTM), _config(GTM, damage_onset_s=2.0))
+    with pytest.raises(SpecError, match="damage cases are 0"):
+        check_against_config(_spec("damage_case = [0, 7]", GTM), _config(GTM))
 
 
 def test_cli_refuses_a_clipped_delay_before_simulating(tmp_path, capsys):

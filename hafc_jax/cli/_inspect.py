@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-STATUS_NAMES = {-1: "not run", 0: "ok", 1: "diverged", 2: "non-finite"}
+from .. import parameters as _names
+
+STATUS_NAMES = {-1: "not run", **_names.STATUS_NAMES}
 RANK_METRIC = "ise"
 RANK_COMPONENT = 1  # pitch rate q
 

@@ -32,10 +32,11 @@ def add_parser(subparsers) -> None:
 
 
 def _check(args) -> None:
+    from ..parameters import DAMAGE_CASE_TEXT, DAMAGE_CASES
     from .main import UserError
 
-    if not 0 <= args.damage <= 6:
-        raise UserError(f"--damage must be 0 (nominal) .. 6, got {args.damage}")
+    if args.damage not in DAMAGE_CASES:
+        raise UserError(f"--damage: {DAMAGE_CASE_TEXT}, got {args.damage}")
     if not (math.isfinite(args.eas_kt) and args.eas_kt > 0):
         raise UserError(f"--eas-kt must be a positive speed, got {args.eas_kt}")
     if not (math.isfinite(args.altitude_ft) and 0 <= args.altitude_ft <= TROPOPAUSE_FT):

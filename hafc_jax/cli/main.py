@@ -53,8 +53,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     import hafc_jax
+    from hafc_jax.cache import enable_compilation_cache
 
     hafc_jax.enable_x64()  # the entry point sets the precision; importing the package does not
+    enable_compilation_cache()  # XLA's compilations persist (HAFC_JAX_CACHE=0: off)
     try:
         code = int(args.func(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not at exit

@@ -1,10 +1,12 @@
 """The plant's numbers at a flight condition: trims and linearisations, batched and cached.
 
 For each distinct condition (EAS, altitude, damage case) of a batch the GTM is trimmed twice
-(nominal, and with the run's damage) and linearised about each trim; conditions not seen before
-in this process are solved together in one compiled, vmapped call (``aircraft.trim`` is a
-jitted Newton solve). A trim that does not converge is a per-run status (``converged`` False:
-the run gets ``STATUS_TRIM_FAILED``), never an exception inside a batch.
+(nominal, and with the run's damage) and linearised about each trim. Conditions are memoised per
+process; a single new condition comes from the on-disk trim cache (``hafc_jax.cache``, keyed by
+the model data, the condition and the code version), several new ones are solved together in
+one compiled call each of ``aircraft.trim_batch`` and ``linearize_batch`` (padded to a power of
+two, so few batch sizes compile). A trim that does not converge is a per-run status
+(``converged`` False: the run gets ``STATUS_TRIM_FAILED``), never an exception inside a batch.
 
 ``plant_and_model`` turns a condition's numbers and the run's parameters into the plant's
 pytree and the controller's model, traced (the damage onset picks the starting trim), so the
@@ -22,7 +24,6 @@ numbers of a run are leaves like any other:
 
 from __future__ import annotations
 
-import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -82,35 +83,40 @@ def _point(tr) -> TrimPoint:
     )  # fmt: skip
 
 
-def _gtm_condition(gtm, eas_kt, altitude_ft, damage_case) -> ConditionNumbers:
-    from ..aircraft import linearize, trim
-    from ..aircraft.atmosphere import atmosphere
-
-    tr0 = trim(gtm, eas_kt, altitude_ft, 0)
-    trd = trim(gtm, eas_kt, altitude_ft, damage_case)
-    lin0, lind = linearize(gtm, tr0), linearize(gtm, trd)
+def _condition(tr0, trd, lin0, lind, rho) -> ConditionNumbers:
     return ConditionNumbers(
         nominal=_point(tr0), damaged=_point(trd),
         A_nominal=lin0.A, B_nominal=lin0.B, A_damaged=lind.A, B_damaged=lind.B,
-        rho=atmosphere(jnp.asarray(altitude_ft, jnp.float64)).density,
-        converged=tr0.converged & trd.converged,
+        rho=rho, converged=np.asarray(tr0.converged) & np.asarray(trd.converged),
     )  # fmt: skip
 
 
-@functools.lru_cache(maxsize=1)
-def _single():
-    from ..aircraft import load_gtm
+def _density(altitude_ft) -> np.ndarray:
+    from ..aircraft.atmosphere import atmosphere
+
+    return np.asarray(atmosphere(jnp.asarray(altitude_ft, jnp.float64)).density)
+
+
+def _one_condition(e: float, a: float, k: int) -> ConditionNumbers:
+    """One condition through the on-disk trim cache (hafc_jax.cache: no cold start)."""
+    from ..cache import cached_trim_and_linearize
+
+    tr0, lin0 = cached_trim_and_linearize(e, a, 0)
+    trd, lind = cached_trim_and_linearize(e, a, k) if k else (tr0, lin0)
+    return _condition(tr0, trd, lin0, lind, _density(a))
+
+
+def _many_conditions(e, a, k) -> ConditionNumbers:
+    """Conditions (N,) in one compiled call each for the trims and the linearisations."""
+    from ..aircraft import linearize_batch, load_gtm, trim_batch
 
     gtm = load_gtm()
-    return jax.jit(lambda e, a, k: _gtm_condition(gtm, e, a, k))
-
-
-@functools.lru_cache(maxsize=1)
-def _batched():
-    from ..aircraft import load_gtm
-
-    gtm = load_gtm()
-    return jax.jit(jax.vmap(lambda e, a, k: _gtm_condition(gtm, e, a, k)))
+    e, a = jnp.asarray(e, jnp.float64), jnp.asarray(a, jnp.float64)
+    tr0 = trim_batch(gtm, e, a, jnp.zeros(e.shape, jnp.int32))
+    trd = trim_batch(gtm, e, a, jnp.asarray(k, jnp.int32))
+    lin0, lind = linearize_batch(gtm, tr0), linearize_batch(gtm, trd)
+    out = _condition(tr0, trd, lin0, lind, _density(a))
+    return jax.tree_util.tree_map(np.asarray, out)
 
 
 def _synthetic() -> ConditionNumbers:
@@ -154,19 +160,12 @@ def condition_numbers(structure: Structure, eas_kt, altitude_ft, damage_case) ->
         for key in missing:
             _CACHE[key] = jax.tree_util.tree_map(np.asarray, _synthetic())
     elif len(missing) == 1:
-        _, e1, a1, k1 = missing[0]
-        out = _single()(jnp.float64(e1), jnp.float64(a1), jnp.int32(k1))
-        _CACHE[missing[0]] = jax.tree_util.tree_map(np.asarray, out)
+        _CACHE[missing[0]] = jax.tree_util.tree_map(np.asarray, _one_condition(*missing[0][1:]))
     elif missing:
         n = _bucket(len(missing))
         pad = missing + [missing[-1]] * (n - len(missing))
         cols = list(zip(*(m[1:] for m in pad), strict=True))
-        out = _batched()(
-            jnp.asarray(cols[0], jnp.float64),
-            jnp.asarray(cols[1], jnp.float64),
-            jnp.asarray(cols[2], jnp.int32),
-        )
-        out = jax.tree_util.tree_map(np.asarray, out)
+        out = _many_conditions(*(np.asarray(c) for c in cols))
         for i, key in enumerate(missing):
             _CACHE[key] = jax.tree_util.tree_map(lambda x, i=i: x[i], out)
     rows = [_CACHE[key] for key in keys]

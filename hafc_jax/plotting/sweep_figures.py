@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import parameters as _names
 from ._common import label
 from .metrics import heatmap, metric_curves
 from .time_history import time_histories
@@ -79,7 +80,7 @@ def _labels(res, combos) -> list[str]:
     return [label({a: vals[a][i] for a in axes}, axes) for i in range(len(combos))]
 
 
-_FAILED = {1: "diverged", 2: "non-finite"}
+_FAILED = {k: v for k, v in _names.STATUS_NAMES.items() if k != 0}
 # The file's weight labels (hafc_jax.io.hdf5) as the paper writes them.
 _WEIGHT_TEX = {
     "W[q,q]": r"$W_{q,q}$",
