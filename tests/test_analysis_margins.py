@@ -176,10 +176,11 @@ def test_margin_derivatives_against_central_differences():
         _, pull = jax.vjp(f, t0)
         (rev,) = pull(np.ones_like(y0))
         fwd, rev = np.asarray(fwd), np.asarray(rev)
-        fd1 = (np.asarray(f(t0 + h)) - np.asarray(f(t0 - h))) / (2 * h)
-        fd2 = (np.asarray(f(t0 + h / 2)) - np.asarray(f(t0 - h / 2))) / h
+        with np.errstate(invalid="ignore"):  # inf - inf where there is no crossover
+            fd1 = (np.asarray(f(t0 + h)) - np.asarray(f(t0 - h))) / (2 * h)
+            fd2 = (np.asarray(f(t0 + h / 2)) - np.asarray(f(t0 - h / 2))) / h
         assert np.all(np.isfinite(fwd)) and np.all(np.isfinite(rev)), field
-        np.testing.assert_allclose(rev, fwd, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(rev, fwd, rtol=1e-10, atol=0)  # transposed, rounding
         finite = np.isfinite(y0)
         assert np.all(fwd[~finite] == 0), field  # no crossover / infinite margin: 0
         smooth = finite & np.isfinite(fd1) & (np.abs(fd1 - fd2) <= 1e-6 * (np.abs(fd1) + 1e-9))
@@ -187,6 +188,7 @@ def test_margin_derivatives_against_central_differences():
         err = np.abs(fwd[smooth] - fd1[smooth]) / np.maximum(np.abs(fd1[smooth]), 1e-8)
         assert np.max(err) <= 1e-5, (field, np.max(err))
         checked += int(smooth.sum())
+        print(field, int(smooth.sum()), int(finite.sum()), float(np.max(err)))
     assert checked > 500
 
 
