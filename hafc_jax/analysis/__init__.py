@@ -18,6 +18,8 @@ from .approximations import match_roots as match_roots
 from .approximations import relative_errors as relative_errors
 from .approximations import rls_fast as rls_fast
 from .approximations import rls_slow as rls_slow
+from .batch import BatchAnalysis as BatchAnalysis
+from .batch import analyze as analyze
 from .batch import analyze_batch as analyze_batch
 from .loops import loop_adaptive_signal as loop_adaptive_signal
 from .loops import loop_direct as loop_direct

@@ -1,10 +1,15 @@
-"""Flat, storable analysis of a batch of runs (for ``hafc analyze`` and the HDF5 layer).
+"""The bounded linear analysis of a batch of runs, as nested NamedTuples (``analyze``).
 
-``analyze_batch`` takes one value per run and axis (the PE levels measured by the
-simulation, metrics ``pe_alpha0``, ``pe_alpha1``, ``pe_gamma``) and returns a dict of
-real NumPy arrays with the run batch first: no complex numbers, no nesting, so the IO
-layer can write each entry as a dataset without knowing the analysis.
+``analyze`` takes one value per run and axis (the PE levels measured by the simulation,
+metrics ``pe_alpha0``, ``pe_alpha1``, ``pe_gamma``) and returns a ``BatchAnalysis``: the inputs,
+the coupling, the characteristic polynomial, the exact eigenvalues, the approximations of the
+law (one ``Approximation`` per name of ``approximations.REGIMES``) and the margins of the two
+loops (``margins.Margins``), every array real with the run batch first. Only ``hafc_jax.io``
+flattens it into named datasets (``io.analysis_store.flatten_analysis``); ``analyze_batch`` is
+that flat form, kept for callers of the earlier API.
 """
+
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -12,12 +17,68 @@ import numpy as np
 
 from .approximations import REGIMES, exact_radius, relative_errors
 from .loops import loop_learning_rate, loop_plant_input
-from .margins import margins
+from .margins import Margins, margins
 from .roots import poly_roots
 from .transition import LAWS, characteristic_polynomial, law_coupling
 
 
+class Inputs(NamedTuple):
+    """What the analysis was given, broadcast to (N, 3)."""
+
+    kp: np.ndarray
+    ki: np.ndarray
+    gamma: np.ndarray
+    mu: np.ndarray
+    lam: np.ndarray
+    r: np.ndarray
+    alpha0: np.ndarray
+    alpha1: np.ndarray
+    gamma_pe: np.ndarray
+
+
+class Coupling(NamedTuple):
+    g: np.ndarray  # adaptive coupling on b^T P e
+    c: np.ndarray  # self-damping of the adaptive signal, 1/s
+
+
+class Eigen(NamedTuple):
+    real: np.ndarray  # (N, 3, 3)
+    imag: np.ndarray
+
+
+class Approximation(NamedTuple):
+    kp_bar: np.ndarray
+    ki_bar: np.ndarray
+    radius: np.ndarray
+    err_pair: np.ndarray
+    err_real: np.ndarray
+    err_radius: np.ndarray
+
+
+class LoopMargins(NamedTuple):
+    lr: Margins  # the learning-rate loop H(s)
+    plant: Margins  # the loop broken at the plant input (where a control delay acts)
+
+
+class BatchAnalysis(NamedTuple):
+    law: str
+    inputs: Inputs
+    coupling: Coupling
+    charpoly: np.ndarray  # (N, 3, 4)
+    eig: Eigen
+    radius_exact: np.ndarray
+    approximations: dict  # {REGIMES name: Approximation} for the law's approximations
+    margins: LoopMargins
+
+
 def analyze_batch(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law):
+    """``analyze``'s result flattened into named real arrays (``io.flatten_analysis``)."""
+    from ..io.analysis_store import flatten_analysis
+
+    return flatten_analysis(analyze(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law))
+
+
+def analyze(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law) -> BatchAnalysis:
     """Per-axis bounded linear analysis of a batch.
 
     Every input is a scalar (all runs and axes), ``(N, 1)`` (one value per run, all axes),
@@ -25,15 +86,9 @@ def analyze_batch(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law):
     broadcast to ``(N, 3)``. A 1-D array is refused: ``(3,)`` could be three runs or three axes.
     ``law`` in ``("direct", "indirect", "hybrid_rls")``.
 
-    Keys (arrays ``(N, 3)`` unless noted):
-      inputs ``kp ki gamma mu lam r alpha0 alpha1 gamma_pe``, coupling ``g c``;
-      ``charpoly`` ``(N, 3, 4)``; ``eig_real``, ``eig_imag`` ``(N, 3, 3)`` (exact roots);
-      ``radius_exact``; per approximation NAME of the law (``approximations.REGIMES``):
-      ``NAME_kp_bar``, ``NAME_ki_bar``, ``NAME_radius``, ``NAME_err_pair``,
-      ``NAME_err_real``, ``NAME_err_radius``; margins of the learning-rate loop (prefix
-      ``lr_``) and of the plant-input loop (prefix ``plant_``): ``gain_margin``,
-      ``phase_margin_deg``, ``delay_margin_s``, ``phase_crossover_freq``,
-      ``gain_crossover_freq``, ``delay_margin_freq``, ``closed_loop_stable`` (int8).
+    Arrays are ``(N, 3)`` unless noted: ``charpoly`` ``(N, 3, 4)``, ``eig`` ``(N, 3, 3)``
+    (exact roots); margins are ``margins.Margins`` of the learning-rate loop and of the
+    plant-input loop. The stored names (``io.flatten_analysis``) are listed in docs/analysis.md.
     """
     if law not in LAWS:
         raise ValueError(f"unknown law {law!r}; expected one of {LAWS}")
@@ -47,45 +102,41 @@ def analyze_batch(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law):
         raise ValueError(f"analyze_batch: the numbers of runs differ ({shapes})") from None
     vals = [np.broadcast_to(v, (n_runs, 3)) for v in vals]
     p = dict(zip(names, vals, strict=True))
-    out = {k: np.ascontiguousarray(v) for k, v in p.items()}
+    inputs = Inputs(**{k: np.ascontiguousarray(v) for k, v in p.items()})
     learn = {k: p[k] for k in ("gamma", "mu", "lam", "r", "alpha0", "alpha1", "gamma_pe")}
     g, c = law_coupling(law, **learn)
-    out["g"], out["c"] = np.asarray(g), np.asarray(c)
     chi = characteristic_polynomial(p["kp"], p["ki"], g, c)
-    out["charpoly"] = np.asarray(chi)
     eig = poly_roots(chi)
-    out["eig_real"], out["eig_imag"] = np.asarray(jnp.real(eig)), np.asarray(jnp.imag(eig))
-    out["radius_exact"] = np.asarray(exact_radius(eig))
+    rad = exact_radius(eig)
+    approx = {}
     for name, (fn, fn_law, _, _) in REGIMES.items():
         if fn_law != law:
             continue
-        args = _approx_args(law, learn)
-        ap = fn(p["kp"], p["ki"], **args)
+        ap = fn(p["kp"], p["ki"], **_approx_args(law, learn))
         err = relative_errors(ap.roots, jax.device_put(eig, jax.devices("cpu")[0]))
-        rad = exact_radius(eig)
-        out[f"{name}_kp_bar"] = np.asarray(ap.kp_bar)
-        out[f"{name}_ki_bar"] = np.asarray(ap.ki_bar)
-        out[f"{name}_radius"] = np.asarray(ap.radius)
-        out[f"{name}_err_pair"] = np.asarray(jnp.maximum(err[..., 0], err[..., 1]))
-        out[f"{name}_err_real"] = np.asarray(err[..., 2])
-        out[f"{name}_err_radius"] = np.asarray(jnp.abs(ap.radius - rad) / rad)
+        approx[name] = Approximation(
+            kp_bar=np.asarray(ap.kp_bar),
+            ki_bar=np.asarray(ap.ki_bar),
+            radius=np.asarray(ap.radius),
+            err_pair=np.asarray(jnp.maximum(err[..., 0], err[..., 1])),
+            err_real=np.asarray(err[..., 2]),
+            err_radius=np.asarray(jnp.abs(ap.radius - rad) / rad),
+        )
     loops = {
         "lr": loop_learning_rate(law, p["kp"], p["ki"], **learn),
         "plant": loop_plant_input(p["kp"], p["ki"], g, c),
     }
-    for prefix, (num, den) in loops.items():
-        m = margins(num, den)
-        for field in (
-            "gain_margin",
-            "phase_margin_deg",
-            "delay_margin_s",
-            "phase_crossover_freq",
-            "gain_crossover_freq",
-            "delay_margin_freq",
-        ):
-            out[f"{prefix}_{field}"] = np.asarray(getattr(m, field))
-        out[f"{prefix}_closed_loop_stable"] = np.asarray(m.closed_loop_stable, np.int8)
-    return out
+    m = {k: jax.tree_util.tree_map(np.asarray, margins(*nd)) for k, nd in loops.items()}
+    return BatchAnalysis(
+        law=law,
+        inputs=inputs,
+        coupling=Coupling(np.asarray(g), np.asarray(c)),
+        charpoly=np.asarray(chi),
+        eig=Eigen(np.asarray(jnp.real(eig)), np.asarray(jnp.imag(eig))),
+        radius_exact=np.asarray(rad),
+        approximations=approx,
+        margins=LoopMargins(**m),
+    )
 
 
 def _runs_by_axes(name, value) -> np.ndarray:

@@ -69,25 +69,24 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def field_attrs(keys, law: str) -> dict[str, dict[str, str]]:
-    """``long_name`` and ``equation`` attributes for the keys of ``analyze_batch``."""
+def field_attrs(origins: dict[str, tuple[str, str, str]]) -> dict[str, dict[str, str]]:
+    """``long_name`` and ``equation`` attributes of the stored analysis fields, from where each
+    comes in the nested result (``io.analysis_store.field_origins``; no name parsing)."""
     from hafc_jax.analysis import REGIMES
 
     out = {}
-    for k in keys:
-        if k in EQUATIONS:
-            text, eq = EQUATIONS[k]
-        elif k.split("_", 1)[0] in _LOOPS and k.split("_", 1)[1] in _MARGIN_TEXT:
-            prefix, field = k.split("_", 1)
-            loop, eq = _LOOPS[prefix]
+    for k, (group, name, field) in origins.items():
+        if group == "margins":
+            loop, eq = _LOOPS[name]
             text = f"{_MARGIN_TEXT[field]}; {loop}"
-        else:
-            name = next((n for n in REGIMES if k.startswith(n + "_")), None)
-            if name is None:
-                out[k] = {}
-                continue
+        elif group == "approximation":
             _, _, regime, eq = REGIMES[name]
-            text = f"{_APPROX_TEXT.get(k[len(name) + 1 :], k)} ({name}: {regime})"
+            text = f"{_APPROX_TEXT.get(field, field)} ({name}: {regime})"
+        elif field in EQUATIONS:
+            text, eq = EQUATIONS[field]
+        else:
+            out[k] = {}
+            continue
         out[k] = {"long_name": text, "equation": eq}
     return out
 
@@ -147,7 +146,7 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
     """Run the analysis for the file and store it; returns a summary dict."""
     import numpy as np
 
-    from hafc_jax.analysis import analyze_batch
+    from hafc_jax.analysis import analyze
     from hafc_jax.analysis.excitation import (
         DEFAULT_GAMMA_MODE,
         analysis_law,
@@ -156,7 +155,7 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
     )
     from hafc_jax.cli.main import UserError
     from hafc_jax.io import Results, ResultsFileError
-    from hafc_jax.io.analysis_store import write_analysis
+    from hafc_jax.io.analysis_store import field_origins, flatten_analysis, write_analysis
 
     gamma_mode = gamma_mode or DEFAULT_GAMMA_MODE
     try:
@@ -190,7 +189,8 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
     learn = learning_inputs(params, law)
     kp = gains.get("kp", np.asarray(cfg["kp"])[None, :])
     ki = gains.get("ki", np.asarray(cfg["ki"])[None, :])
-    out = analyze_batch(kp, ki, law=law, **learn, **pe)
+    result = analyze(kp, ki, law=law, **learn, **pe)
+    out = flatten_analysis(result)
     attrs = {
         "law": law,
         "gamma_mode": gamma_mode,
@@ -202,7 +202,7 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
     if status is not None and np.any(status != 0):
         attrs["note"] = "PE levels of failed runs (status != 0) are from their frozen states"
     try:
-        write_analysis(path, rows, out, field_attrs(out, law), attrs)
+        write_analysis(path, rows, out, field_attrs(field_origins(result)), attrs)
     except ResultsFileError as exc:
         raise UserError(str(exc)) from None
     n_unstable = int(np.sum(np.any(out["eig_real"] >= 0, axis=(-1, -2))))

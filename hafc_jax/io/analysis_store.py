@@ -27,6 +27,48 @@ from .hdf5 import (
     _truncated_message,
 )
 
+# the scalar margins stored per loop (the *_all padded arrays stay in memory)
+MARGIN_FIELDS = (
+    "gain_margin", "phase_margin_deg", "delay_margin_s", "phase_crossover_freq",
+    "gain_crossover_freq", "delay_margin_freq", "closed_loop_stable",
+)  # fmt: skip
+
+
+def flatten_analysis(a) -> dict[str, np.ndarray]:
+    """A ``hafc_jax.analysis.BatchAnalysis`` as the stored datasets' names and arrays:
+    the inputs and the coupling by field (``kp``, ``g``, ...), ``charpoly``, ``eig_real``,
+    ``eig_imag``, ``radius_exact``, ``NAME_FIELD`` per approximation (``direct_fast_kp_bar``)
+    and ``LOOP_FIELD`` per loop margin (``plant_delay_margin_s``; ``closed_loop_stable`` as
+    int8). The one place the nested result is flattened."""
+    out = {k: np.asarray(v) for k, v in a.inputs._asdict().items()}
+    out.update({k: np.asarray(v) for k, v in a.coupling._asdict().items()})
+    out["charpoly"] = np.asarray(a.charpoly)
+    out["eig_real"], out["eig_imag"] = np.asarray(a.eig.real), np.asarray(a.eig.imag)
+    out["radius_exact"] = np.asarray(a.radius_exact)
+    for name, ap in a.approximations.items():
+        out.update({f"{name}_{k}": np.asarray(v) for k, v in ap._asdict().items()})
+    for loop, m in a.margins._asdict().items():
+        for field in MARGIN_FIELDS:
+            v = np.asarray(getattr(m, field))
+            out[f"{loop}_{field}"] = v.astype(np.int8) if field == "closed_loop_stable" else v
+    return out
+
+
+def field_origins(a) -> dict[str, tuple[str, str, str]]:
+    """Stored name -> (group, name within the group, field) of ``flatten_analysis(a)``:
+    ('inputs', '', 'kp'), ('approximation', 'direct_fast', 'kp_bar'), ('margins', 'lr',
+    'gain_margin'), ('result', '', 'charpoly'), so readers and labels need no name parsing."""
+    out = {k: ("inputs", "", k) for k in a.inputs._fields}
+    out.update({k: ("coupling", "", k) for k in a.coupling._fields})
+    out.update({k: ("result", "", k) for k in ("charpoly", "eig_real", "eig_imag")})
+    out["radius_exact"] = ("result", "", "radius_exact")
+    for name, ap in a.approximations.items():
+        out.update({f"{name}_{k}": ("approximation", name, k) for k in ap._fields})
+    for loop in a.margins._fields:
+        out.update({f"{loop}_{f}": ("margins", loop, f) for f in MARGIN_FIELDS})
+    return out
+
+
 GROUP = "analysis"
 TMP_GROUP = "analysis_tmp"
 ANALYSIS_SCHEMA = "hafc-jax-analysis/1"
@@ -134,4 +176,25 @@ def read_analysis(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, ob
         scales = {"combination", "rate", "root", "coef"}
         fields = {k: g[k][...] for k in g if k not in scales}
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in g.attrs.items()}
+    return fields, attrs
+
+
+def read_analysis_with_attrs(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
+    """``(fields, field_attrs)``: the analysis group's datasets and each one's attributes
+    (``long_name``, ``equation``), for figures that label what they draw."""
+    with _open_for_reading(path) as f:
+        if GROUP not in f:
+            raise ResultsFileError(f"{path} has no analysis group; run `hafc analyze {path}`")
+        g = f[GROUP]
+        scales = {"combination", "rate", "root", "coef"}
+        fields, attrs = {}, {}
+        for k in g:
+            if k in scales:
+                continue
+            fields[k] = g[k][...]
+            attrs[k] = {
+                a: (v.decode() if isinstance(v, bytes) else str(v))
+                for a, v in g[k].attrs.items()
+                if a in ("long_name", "equation")
+            }
     return fields, attrs
