@@ -53,6 +53,15 @@ def run(args) -> int:
         check_output(out)  # before the file is read or anything drawn
     except OutputPathError as exc:
         raise UserError(f"-o: {exc}") from None
+    from hafc_jax.io.tune_store import is_tune_file
+
+    if is_tune_file(args.results):  # a `hafc tune` file: iterates and paths (plotting/tuning.py)
+        from hafc_jax.io.tune_store import read_tune
+        from hafc_jax.plotting import save
+        from hafc_jax.plotting.tuning import tune_figure
+
+        print(save(tune_figure(read_tune(args.results), args.title), out))
+        return 0
     try:
         with Results(args.results) as res:
             from hafc_jax.plotting.sweep_figures import FigureError, figure

@@ -22,6 +22,8 @@ COMMANDS = (
     "plot",
     "analyze",
     "paper",
+    "grad",
+    "tune",
 )
 
 

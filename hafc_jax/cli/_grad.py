@@ -1,0 +1,93 @@
+"""``hafc grad SPEC.toml [--json] [--set key=value ...]``: the objective and its gradient.
+
+At the tune spec's starting points (``[tune.parameters]``' ``start`` lists, or its random
+starts): the objective, the constrained quantities, and their derivatives with respect to each
+tuned parameter in its coordinates (``d/d ln p`` for log parameters), one batched call.
+"""
+
+from __future__ import annotations
+
+import json
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "grad",
+        help="print the objective and its gradient at a tune spec's points",
+        description="Objective, constrained quantities and their gradient (forward or reverse "
+        "mode, chosen by the number of parameters) at the starting points of a tune spec "
+        "(docs/tuning.md).",
+    )
+    p.add_argument("spec", help="tune spec TOML (a [tune] table)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument(
+        "--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+        help="override a base-config key (value parsed as TOML); repeatable",
+    )  # fmt: skip
+    p.set_defaults(func=run)
+
+
+def load(args):
+    from pathlib import Path
+
+    from ..closed_loop import ConfigError, parse_overrides
+    from ..tuning.spec import TuneSpecError, load_tune_spec
+    from .main import UserError
+
+    if not Path(args.spec).is_file():
+        raise UserError(f"spec file not found: {args.spec}")
+    try:
+        spec = load_tune_spec(args.spec)
+        if args.sets:
+            spec = spec.model_copy(
+                update={"overrides": {**spec.overrides, **parse_overrides(args.sets)}}
+            )
+        from ..tuning.tuner import config_of
+
+        config_of(spec)
+    except (TuneSpecError, ConfigError) as exc:
+        raise UserError(str(exc)) from None
+    return spec
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from ..tuning import evaluate
+    from ..tuning.gradient import to_params
+    from ..tuning.tuner import config_of, start_points
+
+    spec = load(args)
+    cfg = config_of(spec)
+    x = start_points(spec)
+    p = np.asarray(to_params(x, spec.coords))
+    res = evaluate(
+        cfg, {n: p[:, i] for i, n in enumerate(spec.names)},
+        coords=dict(zip(spec.names, spec.coords, strict=True)), quantities=spec.quantities(),
+        objective=spec.objective(), mode=spec.tune.mode,
+    )  # fmt: skip
+    v, j = np.asarray(res.values), np.asarray(res.jacobian)
+    status = np.asarray(res.metrics.status)
+    wrt = [f"d/d{'ln ' if c == 'log' else ''}{n}" for n, c in zip(spec.names, spec.coords,
+                                                               strict=True)]  # fmt: skip
+    points = []
+    for k in range(v.shape[0]):
+        points.append({
+            "params": dict(zip(spec.names, map(float, p[k]), strict=True)),
+            "status": int(status[k]),
+            "values": dict(zip(res.quantities, map(float, v[k]), strict=True)),
+            "gradient": {q: dict(zip(wrt, map(float, j[k, i]), strict=True))
+                         for i, q in enumerate(res.quantities)},
+        })  # fmt: skip
+    if args.json:
+        print(json.dumps({"mode": res.mode, "coords": list(spec.coords), "points": points},
+                         indent=2))  # fmt: skip
+        return 0
+    print(f"mode: {res.mode}")
+    for pt in points:
+        head = ", ".join(f"{n} = {val:.6g}" for n, val in pt["params"].items())
+        print(f"{head} (status {pt['status']}):")
+        for q, val in pt["values"].items():
+            g = "  ".join(f"{w} {d:+.6g}" for w, d in pt["gradient"][q].items())
+            print(f"  {q} = {val:.6g}   {g}")
+    return 0

@@ -1,0 +1,190 @@
+"""The tune spec: a TOML file with a base config, overrides and a ``[tune]`` table.
+
+::
+
+    name = "tune_direct"
+    base = "configs/gtm_damaged_wing.toml"
+
+    [overrides]                     # closed_loop.load_config(base, overrides)
+    duration_s = 10.0
+
+    [tune]
+    optimizer = "adam"              # any optax optimiser by name (adam, sgd, adamw, lion, ...)
+    learning_rate = 0.2             # in the coordinates (ln p for log parameters)
+    schedule = "cosine"             # or "constant": cosine decay to final_fraction * rate
+    final_fraction = 0.1
+    clip = 0.0                      # > 0: optax.clip_by_global_norm(clip) before the optimiser
+    steps = 30
+    starts = 2                      # random starts in the box (seed), or give `start` lists
+    seed = 0
+    method = "augmented_lagrangian" # or "penalty" (quadratic, no multipliers)
+    penalty = 10.0                  # rho, on constraints normalised to their limits
+    multiplier_every = 3            # augmented Lagrangian: multiplier update period (steps)
+    log_objective = true            # descend ln J (J spans decades)
+    mode = "auto"                   # gradient mode: auto | forward | reverse
+    map = 0                         # > 0: an n x n objective map (2 parameters) for the plot
+    check_iterations = 6            # bisection steps of the simulated delay margin (0: none)
+
+    [tune.parameters]               # run parameters (hafc_jax.parameters), in order
+    gamma = {bounds = [10.0, 3e4], coords = "log", start = [100.0, 3000.0]}
+    mu = {bounds = [0.0, 0.05], coords = "linear"}
+
+    [tune.objective]                # tuning.Objective
+    ise_weights = [0.0, 1.0, 0.0]
+    divergence_penalty = 1.0
+
+    [tune.constraints]              # any of these
+    min_delay_margin_s = 0.08       # predicted, pitch axis, at the plant input
+    min_phase_margin_deg = 30.0
+    max_hf_fraction = 0.2
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
+
+from .. import parameters as pnames
+from .objective import Objective
+
+CONSTRAINTS = {
+    # name: (quantity, sense): "min" -> g = 1 - q / limit <= 0, "max" -> g = q / limit - 1 <= 0
+    "min_delay_margin_s": ("delay_margin_s", "min"),
+    "min_phase_margin_deg": ("phase_margin_deg", "min"),
+    "max_hf_fraction": ("hf_fraction", "max"),
+}
+
+
+class TuneSpecError(ValueError):
+    """A tune spec that cannot be used (one line)."""
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class ParamSpec(_Frozen):
+    bounds: tuple[float, float]
+    coords: Literal["log", "linear"] = "log"
+    start: tuple[float, ...] = ()
+
+
+class TuneTable(_Frozen):
+    optimizer: str = "adam"
+    learning_rate: float = 0.2
+    schedule: Literal["cosine", "constant"] = "cosine"
+    final_fraction: float = 0.1
+    clip: float = 0.0
+    steps: int = 30
+    starts: int = 2
+    seed: int = 0
+    method: Literal["augmented_lagrangian", "penalty"] = "augmented_lagrangian"
+    penalty: float = 10.0
+    multiplier_every: int = 3
+    log_objective: bool = True
+    mode: Literal["auto", "forward", "reverse"] = "auto"
+    map: int = 0
+    check_iterations: int = 6
+    parameters: dict[str, ParamSpec]
+    objective: dict[str, Any] = {}
+    constraints: dict[str, float] = {}
+
+    @field_validator("constraints")
+    @classmethod
+    def _known(cls, v):
+        for k, lim in v.items():
+            if k not in CONSTRAINTS:
+                raise ValueError(f"unknown constraint {k!r}; expected one of {tuple(CONSTRAINTS)}")
+            if not lim > 0:
+                raise ValueError(f"constraint {k} must be > 0, got {lim!r}")
+        return v
+
+
+class TuneSpec(_Frozen):
+    name: str = "tune"
+    description: str = ""
+    base: str
+    overrides: dict[str, Any] = {}
+    tune: TuneTable
+    source_toml: str = ""
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.tune.parameters)
+
+    @property
+    def coords(self) -> tuple[str, ...]:
+        return tuple(p.coords for p in self.tune.parameters.values())
+
+    def objective(self) -> Objective:
+        o = dict(self.tune.objective)
+        if "ise_weights" in o:
+            o["ise_weights"] = tuple(float(w) for w in o["ise_weights"])
+        try:
+            return Objective(**o)
+        except TypeError as exc:
+            raise TuneSpecError(f"[tune.objective]: {exc}") from None
+
+    def quantities(self) -> tuple[str, ...]:
+        extra = []
+        for c in self.tune.constraints:
+            q = CONSTRAINTS[c][0]
+            if q not in extra:
+                extra.append(q)
+        return ("objective", *extra)
+
+
+def _check(spec: TuneSpec) -> TuneSpec:
+    t = spec.tune
+    if not t.parameters:
+        raise TuneSpecError("[tune.parameters] names no parameter")
+    for name, p in t.parameters.items():
+        if name not in pnames.FIELDS and name not in pnames.AXIS_GROUPS:
+            raise TuneSpecError(f"[tune.parameters]: unknown run parameter {name!r}")
+        lo, hi = p.bounds
+        if not lo < hi:
+            raise TuneSpecError(f"{name}: bounds must have lo < hi, got {p.bounds}")
+        if p.coords == "log" and not lo > 0:
+            raise TuneSpecError(f"{name}: log coordinates need bounds > 0, got {p.bounds}")
+        if p.start and not all(lo <= s <= hi for s in p.start):
+            raise TuneSpecError(f"{name}: start {p.start} outside the bounds {p.bounds}")
+    n_starts = {len(p.start) for p in t.parameters.values() if p.start}
+    if len(n_starts) > 1:
+        raise TuneSpecError("[tune.parameters]: every start list must have the same length")
+    if t.steps < 1 or t.starts < 1 or t.multiplier_every < 1:
+        raise TuneSpecError("steps, starts and multiplier_every must be >= 1")
+    import optax
+
+    if not callable(getattr(optax, t.optimizer, None)):
+        raise TuneSpecError(f"optimizer {t.optimizer!r} is not an optax optimiser")
+    spec.objective()
+    return spec
+
+
+def parse_tune_spec(text: str, base_dir: Path | None = None) -> TuneSpec:
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise TuneSpecError(f"not valid TOML: {exc}") from None
+    if "tune" not in raw:
+        raise TuneSpecError("no [tune] table")
+    base = raw.get("base")
+    if isinstance(base, str) and base_dir is not None and not Path(base).is_absolute():
+        cand = base_dir / base
+        if not Path(base).exists() and cand.exists():
+            raw["base"] = str(cand)
+    try:
+        spec = TuneSpec(**raw, source_toml=text)
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        loc = ".".join(str(x) for x in e["loc"])
+        raise TuneSpecError(f"{loc}: {e['msg']}") from None
+    return _check(spec)
+
+
+def load_tune_spec(path: str | Path) -> TuneSpec:
+    path = Path(path)
+    return parse_tune_spec(path.read_text(), base_dir=path.parent.parent)

@@ -1,0 +1,286 @@
+"""``tune``: optax over chosen run parameters in log/linear coordinates with bounds, several
+starts as one batch, constraints by augmented Lagrangian (or quadratic penalty).
+
+Per iteration, one batched call of the cached gradient function (``gradient.py``) gives, for
+every start, the objective J and the constrained quantities with their Jacobians. With
+``log_objective`` the descent is on ``f = ln J``. Each constraint is normalised to its limit,
+``g = 1 - q/limit`` (a minimum) or ``q/limit - 1`` (a maximum), feasible when ``g <= 0``.
+
+- ``augmented_lagrangian`` (default; Powell-Hestenes-Rockafellar for inequalities): the
+  optimiser descends ``L = f + sum_j [ (rho/2) max(0, g_j + l_j/rho)^2 - l_j^2/(2 rho) ]``;
+  every ``multiplier_every`` steps ``l_j <- max(0, l_j + rho g_j)`` per start. At a constrained
+  optimum the multiplier converges and the constraint holds with equality, without rho -> inf.
+- ``penalty``: the same with ``l_j = 0`` (a quadratic penalty; slightly infeasible optima).
+- bounds by projection: after every update x is clipped to the box.
+- a diverged iterate (status != 0; its objective carries the divergence penalty, its
+  gradient the barrier, and the predicted margin of a frozen run means little): the optimiser
+  step is not taken; the start retreats half-way to its last ok iterate (to the lower corner
+  of the box, the smallest learning rates, if it has none) and its optimiser state is kept.
+  Diverged iterates are recorded and never feasible.
+
+The best feasible point is the lowest J over every ok, feasible iterate of every start; it is
+checked (``check``) by simulation: the analysis' predicted margins from the undelayed run's
+PE levels (``analysis.analyze_batch``, the NumPy path), and the delay margin found by
+simulation with ``studies.prediction.delay_bisection`` (plus one run at the constraint's delay).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..closed_loop import default_params, inputs, load_config, simulate_batch, stack_params
+from ..closed_loop import structure as structure_of
+from .gradient import gradient_function, to_coords, to_params
+from .objective import objective_value
+from .spec import CONSTRAINTS, TuneSpec
+
+AXIS_Q = 1
+
+
+def config_of(spec: TuneSpec, extra: dict | None = None):
+    return load_config(spec.base, {**spec.overrides, **(extra or {})})
+
+
+def bounds_in_coords(spec: TuneSpec) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.array([p.bounds[0] for p in spec.tune.parameters.values()])
+    hi = np.array([p.bounds[1] for p in spec.tune.parameters.values()])
+    return to_coords(lo, spec.coords), to_coords(hi, spec.coords)
+
+
+def start_points(spec: TuneSpec) -> np.ndarray:
+    """``(N, n)`` starts in coordinates: the spec's lists, else uniform in the box (seed)."""
+    ps = spec.tune.parameters.values()
+    if any(p.start for p in ps):
+        lo, hi = bounds_in_coords(spec)
+        n = max(len(p.start) for p in ps)
+        cols = []
+        for i, p in enumerate(ps):
+            if p.start:
+                cols.append(to_coords(np.array(p.start)[:, None], (p.coords,))[:, 0])
+            else:
+                cols.append(np.full(n, 0.5 * (lo[i] + hi[i])))
+        return np.stack(cols, -1)
+    lo, hi = bounds_in_coords(spec)
+    rng = np.random.default_rng(spec.tune.seed)
+    return lo + (hi - lo) * rng.uniform(size=(spec.tune.starts, len(lo)))
+
+
+def _optimizer(spec: TuneSpec):
+    import optax
+
+    t = spec.tune
+    lr = t.learning_rate
+    if t.schedule == "cosine":
+        lr = optax.cosine_decay_schedule(t.learning_rate, t.steps, alpha=t.final_fraction)
+    opt = getattr(optax, t.optimizer)(lr)
+    if t.clip > 0:
+        opt = optax.chain(optax.clip_by_global_norm(t.clip), opt)
+    return opt
+
+
+def normalised_constraints(spec: TuneSpec, values: np.ndarray) -> tuple[np.ndarray, list]:
+    """``g (N, c)`` from the quantities ``values (N, k)`` (columns in ``spec.quantities()``),
+    and the index of each constraint's quantity."""
+    qs = spec.quantities()
+    g, idx = [], []
+    for name, lim in spec.tune.constraints.items():
+        q, sense = CONSTRAINTS[name]
+        i = qs.index(q)
+        v = values[..., i]
+        g.append(1.0 - v / lim if sense == "min" else v / lim - 1.0)
+        idx.append((i, -1.0 / lim if sense == "min" else 1.0 / lim))
+    n = values.shape[:-1]
+    return (np.stack(g, -1) if g else np.zeros(n + (0,))), idx
+
+
+def _run_batch(spec: TuneSpec, cfg, n: int):
+    run = default_params(cfg)
+    run = run._replace(**{k: jnp.broadcast_to(v, (n,)) for k, v in run._asdict().items()})
+    tables, vectors, cn = inputs(cfg, run)
+    return run, tables, vectors, cn
+
+
+def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]:
+    """Run the tuner; ``store``: a ``io.tune_store.TuneWriter`` (iterates streamed to it)."""
+    from tqdm import tqdm
+
+    cfg = config_of(spec)
+    t = spec.tune
+    x = start_points(spec)
+    n_starts, n_par = x.shape
+    lo, hi = bounds_in_coords(spec)
+    s = structure_of(cfg)
+    qs = spec.quantities()
+    fn = gradient_function(s, spec.names, spec.coords, qs, spec.objective(), t.mode, True)
+    run, tables, vectors, cn = _run_batch(spec, cfg, n_starts)
+    opt = _optimizer(spec)
+    state = opt.init(jnp.asarray(x))
+    n_con = len(t.constraints)
+    lam = np.zeros((n_starts, n_con))
+    rho = t.penalty
+    last_ok = np.broadcast_to(lo, x.shape).copy()
+    rows = []
+    t0 = time.perf_counter()
+    bar = tqdm(range(t.steps + 1), desc=f"tune {spec.name}", unit="it", disable=not progress)
+    for it in bar:
+        vals, jac, metrics = fn(jnp.asarray(x), run, tables, vectors, cn)
+        vals, jac = np.asarray(vals), np.asarray(jac)
+        status = np.asarray(metrics.status)
+        J, dJ = vals[:, 0], jac[:, 0, :]
+        if t.log_objective:
+            f = np.log(np.maximum(J, 1e-300))
+            df = dJ / np.maximum(J, 1e-300)[:, None]
+        else:
+            f, df = J, dJ
+        g, idx = normalised_constraints(spec, vals)
+        dg = np.stack([jac[:, i, :] * scale for i, scale in idx], 1) if n_con else None
+        g_fin = np.where(np.isfinite(g), g, -1.0)  # no crossover: an infinite margin
+        act = np.maximum(0.0, g_fin + lam / rho)
+        lagr = f + np.sum(0.5 * rho * act**2 - lam**2 / (2 * rho), axis=-1)
+        grad = df + (np.einsum("nc,ncp->np", rho * act, dg) if n_con else 0.0)
+        grad = np.where(np.isfinite(grad), grad, 0.0)
+        ok = status == 0
+        feasible = ok & np.all(g <= 0, axis=-1)
+        row = dict(
+            iteration=it, x=x.copy(), params=np.asarray(to_params(jnp.asarray(x), spec.coords)),
+            objective=J, quantities=vals, violation=g, lagrangian=lagr,
+            grad_norm=np.linalg.norm(grad, axis=-1), status=status, feasible=feasible,
+            multipliers=lam.copy(), seconds=time.perf_counter() - t0,
+        )  # fmt: skip
+        rows.append(row)
+        if store is not None:
+            store.append(row)
+        best_j = np.min(np.where(feasible, J, np.inf))
+        bar.set_postfix(best=f"{best_j:.4g}", feasible=int(feasible.sum()))
+        if it == t.steps:
+            break
+        last_ok = np.where(ok[:, None], x, last_ok)
+        updates, new_state = opt.update(jnp.asarray(grad), state, jnp.asarray(x))
+        x_new = np.asarray(x + np.asarray(updates))
+        x_new = np.where(ok[:, None], x_new, 0.5 * (x + last_ok))
+        x = np.clip(x_new, lo, hi)
+        state = _keep_rows(ok, new_state, state, n_starts)
+        if t.method == "augmented_lagrangian" and n_con and (it + 1) % t.multiplier_every == 0:
+            lam = np.where(ok[:, None], np.maximum(0.0, lam + rho * g_fin), lam)
+    bar.close()
+    hist = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+    best = best_feasible(spec, hist)
+    return {"history": hist, "best": best, "calls": len(rows), "starts": n_starts}
+
+
+def _keep_rows(ok, new, old, n: int):
+    """The optimiser state: ``new`` for the rows that were ok, ``old`` for the others."""
+    keep = jnp.asarray(ok)
+
+    def pick(a, b):
+        if a.ndim and a.shape[0] == n:
+            return jnp.where(keep.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
+        return a
+
+    return jax.tree_util.tree_map(pick, new, old)
+
+
+def best_feasible(spec: TuneSpec, hist: dict) -> dict | None:
+    J = np.where(hist["feasible"], hist["objective"], np.inf)
+    if not np.isfinite(J).any():
+        return None
+    it, k = np.unravel_index(np.argmin(J), J.shape)
+    return {
+        "iteration": int(it), "start": int(k), "objective": float(J[it, k]),
+        "params": dict(zip(spec.names, map(float, hist["params"][it, k]), strict=True)),
+        "quantities": dict(zip(spec.quantities(), map(float, hist["quantities"][it, k]),
+                               strict=True)),
+    }  # fmt: skip
+
+
+def grid_values(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int = 256) -> dict:
+    """Forward runs at ``points`` (name -> (M,)): objective, the spec's quantities by the NumPy
+    analysis path, status; in chunks of ``chunk`` runs (the last padded: one compile)."""
+    from ..analysis import analyze_batch
+    from ..analysis.excitation import analysis_law, learning_inputs, pe_levels
+
+    cfg = config_of(spec)
+    names = list(points)
+    m = len(points[names[0]])
+    obj = spec.objective()
+    out = {q: np.empty(m) for q in spec.quantities()}
+    status = np.empty(m, np.int32)
+    law = analysis_law(cfg.direct, cfg.indirect)
+    t0 = time.perf_counter()
+    for a in range(0, m, chunk):
+        b = min(a + chunk, m)
+        idx = np.r_[np.arange(a, b), np.full(chunk - (b - a), b - 1)]
+        over = {n: np.asarray(points[n])[idx] for n in names}
+        ps = [default_params(cfg, **{n: float(over[n][i]) for n in names}) for i in range(chunk)]
+        batch = stack_params(ps)
+        met = simulate_batch(cfg, batch).metrics
+        sl = slice(0, b - a)
+        out["objective"][a:b] = np.asarray(objective_value(obj, met, cfg.duration_s))[sl]
+        status[a:b] = np.asarray(met.status)[sl]
+        if "hf_fraction" in out:
+            out["hf_fraction"][a:b] = np.asarray(met.hf_fraction)[sl]
+        if "delay_margin_s" in out or "phase_margin_deg" in out:
+            pe = pe_levels(met.pe_alpha0, met.pe_alpha1, met.pe_gamma)
+            learn = {
+                k: np.asarray(getattr(stack_params(ps), k)) for k in ("gamma", "mu", "lam", "r")
+            }
+            li = learning_inputs(learn, law)
+            an = analyze_batch(
+                np.asarray(cfg.kp)[None], np.asarray(cfg.ki)[None], li["gamma"], li["mu"],
+                li["lam"], li["r"], pe["alpha0"], pe["alpha1"], pe["gamma_pe"], law,
+            )  # fmt: skip
+            for q, key in (("delay_margin_s", "plant_delay_margin_s"),
+                           ("phase_margin_deg", "plant_phase_margin_deg")):  # fmt: skip
+                if q in out:
+                    out[q][a:b] = an[key][:, AXIS_Q][sl]
+    vals = np.stack([out[q] for q in spec.quantities()], -1)
+    g, _ = normalised_constraints(spec, vals)
+    feasible = (status == 0) & np.all(g <= 0, axis=-1)
+    return {**out, "status": status, "violation": g, "feasible": feasible,
+            "seconds": time.perf_counter() - t0, "runs": m}  # fmt: skip
+
+
+def objective_map(spec: TuneSpec, n: int) -> dict:
+    """An ``n x n`` map over the box of two parameters (evenly spaced in their coordinates)."""
+    if len(spec.names) != 2:
+        raise ValueError("an objective map needs exactly two parameters")
+    lo, hi = bounds_in_coords(spec)
+    axes = [np.linspace(lo[i], hi[i], n) for i in range(2)]
+    X, Y = np.meshgrid(*axes, indexing="ij")
+    p = np.asarray(to_params(jnp.asarray(np.stack([X.ravel(), Y.ravel()], -1)), spec.coords))
+    res = grid_values(spec, {spec.names[0]: p[:, 0], spec.names[1]: p[:, 1]})
+    shaped = {k: (v.reshape(n, n, *np.shape(v)[1:]) if np.ndim(v) and np.shape(v)[0] == n * n
+                  else v) for k, v in res.items()}  # fmt: skip
+    return {"x": axes[0], "y": axes[1], **shaped}
+
+
+def check(spec: TuneSpec, params: dict[str, float], iterations: int | None = None) -> dict:
+    """The best point checked by simulation: predicted margins (NumPy analysis of the
+    undelayed run) and the delay margin by bisection (``studies.prediction``), plus whether a
+    run at the constraint's delay stays stable."""
+    from ..studies.prediction import delay_bisection, diverged
+
+    pts = {k: np.array([v]) for k, v in params.items()}
+    res = grid_values(spec, pts, chunk=1)
+    out = {k: float(np.asarray(v).ravel()[0]) for k, v in res.items()
+           if k not in ("violation", "feasible", "runs", "seconds")}  # fmt: skip
+    out["feasible_by_analysis"] = bool(res["feasible"][0])
+    iters = spec.tune.check_iterations if iterations is None else iterations
+    dm_min = spec.tune.constraints.get("min_delay_margin_s")
+    if iters and dm_min is not None:
+        over = {"save_every": 1, **{k: float(v) for k, v in params.items()}}
+        cfg = config_of(spec, over)
+        g = [float(cfg.gamma)]
+        lo, hi, _ = delay_bisection(g, iterations=iters, lo=1e-3, cfg=cfg)
+        traj = simulate_batch(cfg, stack_params([default_params(cfg, delay_s=dm_min)]))
+        out.update(
+            bisected_lo_s=float(lo[0]), bisected_hi_s=float(hi[0]),
+            stable_at_min_delay=bool(~diverged(cfg, traj)[0]),
+            min_delay_margin_s=dm_min, delay_max_s=cfg.delay_max_s,
+        )  # fmt: skip
+    return out

@@ -1,0 +1,98 @@
+"""Gradients of the tuning objective on the damaged GTM (issue 9): every learning rate of every
+law against central differences (1e-5 relative), batched = single, forward = reverse, and the
+objective of ``evaluate`` equal to that of ``simulate``'s metrics.
+
+Horizons are short (1.5 s, the doublet from 0.2 s) and each law compiles one batched gradient
+function: the central differences come from the values of the same batch (x0 +- h e_i)."""
+
+import numpy as np
+import pytest
+
+from hafc_jax.closed_loop import default_params, load_config, simulate
+from hafc_jax.tuning import Objective, evaluate, objective_value
+from hafc_jax.tuning.gradient import choose_mode
+
+CONFIG = "configs/gtm_damaged_wing.toml"
+SHORT = {"duration_s": 1.5, "doublet_start_s": 0.2, "doublet_half_period_s": 0.5,
+         "pe_window_s": [0.2, 1.5]}  # fmt: skip
+H = 1e-4  # step in the coordinate (ln p or p)
+LAWS = {
+    # law: (overrides, point, coordinates, quantities)
+    "direct": ({"direct": True, "indirect": "none"}, {"gamma": 2e3, "mu": 0.05},
+               {"mu": "linear"}, ("objective", "delay_margin_s", "phase_margin_deg")),
+    "lyapunov": ({"direct": False, "indirect": "lyapunov"}, {"lam": 1e4, "eta": 0.1, "r": 10.0},
+                 {"eta": "linear"}, ("objective", "ise_q")),
+    "rls": ({"direct": True, "indirect": "rls"}, {"gamma": 1e2, "r": 100.0},
+            {}, ("objective", "delay_margin_s")),
+}  # fmt: skip
+
+
+def _coords(point, coords):
+    return [coords.get(n, "log") for n in point]
+
+
+def _batch(point, coords):
+    """x0 then x0 +- H e_i, as parameter values (N,) per name."""
+    names = list(point)
+    rows = [dict(point)]
+    for n, c in zip(names, _coords(point, coords), strict=True):
+        for sign in (1.0, -1.0):
+            p = dict(point)
+            p[n] = point[n] * np.exp(sign * H) if c == "log" else point[n] + sign * H
+            rows.append(p)
+    return {n: np.array([r[n] for r in rows]) for n in names}
+
+
+@pytest.fixture(scope="module", params=list(LAWS))
+def law_batch(request):
+    over, point, coords, quantities = LAWS[request.param]
+    cfg = load_config(CONFIG, {**SHORT, **over})
+    res = evaluate(cfg, _batch(point, coords), coords=coords, quantities=quantities)
+    return request.param, cfg, point, coords, quantities, res
+
+
+def test_every_learning_rate_against_central_differences(law_batch):
+    law, _, point, _, quantities, res = law_batch
+    v = np.asarray(res.values)
+    jac = np.asarray(res.jacobian[0])  # (k, n) at x0
+    assert res.mode == "forward"
+    assert np.all(np.asarray(res.metrics.status) == 0)
+    for i, name in enumerate(point):
+        fd = (v[1 + 2 * i] - v[2 + 2 * i]) / (2 * H)
+        for k, q in enumerate(quantities):
+            scale = max(abs(fd[k]), 1e-12 * abs(v[0, k]))
+            rel = abs(jac[k, i] - fd[k]) / scale
+            assert rel <= 1e-5, (law, name, q, jac[k, i], fd[k], rel)
+            assert abs(jac[k, i]) > 0, (law, name, q)  # the rate acts on the quantity
+
+
+def test_batched_values_equal_simulate(law_batch):
+    """Row 0 of the batched evaluation is the objective of ``simulate``'s metrics (one
+    definition, ``objective_value``) and its pitch ISE."""
+    law, cfg, point, _, _, res = law_batch
+    traj = simulate(cfg, default_params(cfg, **point))
+    j = float(objective_value(Objective(), traj.metrics, cfg.duration_s))
+    assert j == pytest.approx(float(res.values[0, 0]), rel=1e-12)
+    assert float(traj.metrics.ise[1]) == pytest.approx(float(res.metrics.ise[0, 1]), rel=1e-12)
+
+
+def test_reverse_mode_equals_forward():
+    """Reverse mode (jacrev, checkpointed scan) = forward mode (jacfwd), on the linear plant
+    (cheap to compile), single point against a batch of two."""
+    cfg = load_config("configs/linear_damaged_wing.toml", SHORT)
+    point, coords = {"gamma": 1e3, "mu": 0.05}, {"mu": "linear"}
+    rev = evaluate(cfg, point, coords=coords, mode="reverse")
+    fwd = evaluate(cfg, {k: np.array([v, 2 * v]) for k, v in point.items()}, coords=coords,
+                   mode="forward")  # fmt: skip
+    assert (rev.mode, fwd.mode) == ("reverse", "forward")
+    np.testing.assert_allclose(np.asarray(rev.values), np.asarray(fwd.values[0]), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(rev.jacobian), np.asarray(fwd.jacobian[0]), rtol=1e-9)
+    assert np.all(np.abs(np.asarray(rev.jacobian)) > 0)
+
+
+def test_mode_choice():
+    assert choose_mode(2) == "forward"
+    assert choose_mode(4) == "forward"
+    assert choose_mode(12) == "reverse"
+    assert choose_mode(6, 6) == "forward"
+    assert choose_mode(2, mode="reverse") == "reverse"
