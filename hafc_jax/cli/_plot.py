@@ -25,15 +25,21 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("--component", default="q", help="rate component for --kind time (p, q, r)")
     p.add_argument("--weights", default="direct", help="direct or indirect (--kind weights)")
-    p.add_argument("--metric", default="ise:q", help="metric[:component] (metric, heatmap)")
+    p.add_argument(
+        "--metric",
+        default="ise:q",
+        help="metric[:component] (metric, heatmap), or a variable of the analysis/ group "
+        "written by `hafc analyze`, e.g. plant_delay_margin_s:q",
+    )
     p.add_argument("--x", default="", help="grid axis along x (metric, heatmap)")
     p.add_argument("--y", default="", help="grid axis along y (heatmap)")
     p.add_argument("--title", default="", help="figure title")
     p.add_argument(
         "-o",
         "--output",
-        help="output figure, any matplotlib format by its extension (default: PNG next to "
-        "the file); only its last directory is created",
+        help="output figure, any matplotlib format by its extension (default: a PNG next to "
+        "the file named from the figure, e.g. RESULTS.heatmap_ise-q_gamma_mu.png); only its "
+        "last directory is created",
     )
     p.set_defaults(func=run)
 
@@ -46,8 +52,15 @@ def run(args) -> int:
         raise UserError(f"--kind must be one of {', '.join(KINDS)}, got {args.kind!r}")
     if args.weights not in ("direct", "indirect"):
         raise UserError(f"--weights must be direct or indirect, got {args.weights!r}")
-    out = Path(args.output or Path(args.results).with_suffix(f".{args.kind}.png"))
     from hafc_jax.plotting import OutputPathError, check_output
+    from hafc_jax.plotting.sweep_figures import default_output
+
+    out = Path(
+        args.output
+        or default_output(
+            args.results, args.kind, metric=args.metric, x=args.x, y=args.y, select=args.select
+        )
+    )
 
     try:
         check_output(out)  # before the file is read or anything drawn
@@ -85,5 +98,7 @@ def run(args) -> int:
     from hafc_jax.plotting import save
 
     save(fig, out)
+    if getattr(fig, "hafc_note", ""):  # e.g. which combination a root locus is drawn for
+        print(fig.hafc_note)
     print(out)
     return 0

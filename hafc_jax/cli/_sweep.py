@@ -1,6 +1,7 @@
 """``hafc sweep [SPEC.toml] [-o OUT.h5] [--resume] [--overwrite] [--batch-size N] [--set k=v]``.
 
-With no spec, runs the embedded default (the paper's Fig. 4 study) into out/default_sweep.h5.
+With no spec, runs the main job (hafc_jax/cli/_default_job.py): the paper's Fig. 4 curves and a
+Gamma x mu map on the damaged GTM, the analysis of the map, its figures and a summary.
 """
 
 from __future__ import annotations
@@ -16,7 +17,12 @@ def add_parser(subparsers) -> None:
         description="Run a sweep spec (TOML; default: the paper's Fig. 4 study) chunk by chunk "
         "into a resumable HDF5 file (schema: docs/hdf5.md).",
     )
-    p.add_argument("spec", nargs="?", help="sweep spec TOML (default: embedded Fig. 4 study)")
+    p.add_argument(
+        "spec",
+        nargs="?",
+        help="sweep spec TOML (default: the main job, the Fig. 4 curves and a Gamma x mu map "
+        "with its analysis and figures)",
+    )
     p.add_argument("-o", "--output", help="output HDF5 (default: out/<spec name>.h5)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
@@ -123,6 +129,10 @@ def parse_batch_size(raw):
 
 
 def run(args) -> int:
+    if not args.spec and getattr(args, "spec_obj", None) is None:  # the main job: two sweeps,
+        from hafc_jax.cli._default_job import run_default_job  # the analysis, figures, summary
+
+        return run_default_job(args)
     from hafc_jax.cli.main import UserError
     from hafc_jax.io import ResultsFileError, probe_writer
     from hafc_jax.sweep import DEFAULT_OUTPUT, SpecError, budget, default_spec, load_spec, run_sweep
@@ -138,7 +148,7 @@ def run(args) -> int:
             spec = _load(args.spec, load_spec)
             out = Path(args.output or f"out/{spec.name}.h5")
         else:
-            spec = default_spec()
+            spec = getattr(args, "spec_obj", None) or default_spec()
             out = Path(args.output or DEFAULT_OUTPUT)
         spec = spec.with_overrides(sets)
         if out.exists() and not (args.resume or args.overwrite):

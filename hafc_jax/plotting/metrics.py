@@ -47,6 +47,21 @@ def metric_curves(
     return fig
 
 
+def _ticks(values, limit: int = 12):
+    """Indices to label: every value when few; else 0 and the exact decades where there are
+    at least three, else every k-th value."""
+    v = np.asarray(values, float)
+    if len(v) <= limit:
+        return list(range(len(v)))
+    with np.errstate(divide="ignore"):
+        e = np.log10(np.abs(v))
+    decades = [i for i in range(len(v)) if v[i] == 0 or abs(e[i] - round(e[i])) < 1e-9]
+    if 3 <= len(decades) <= limit:
+        return decades
+    step = -(-len(v) // limit)
+    return list(range(0, len(v), step))
+
+
 def heatmap(
     x: np.ndarray,
     y: np.ndarray,
@@ -58,29 +73,58 @@ def heatmap(
     title: str = "",
     log_color: bool = False,
     failed: np.ndarray | None = None,
+    marks=(),
+    contour=None,
 ):
     """z (len(y), len(x)) over two grid axes, cells labelled by value index (categorical axes,
-    so decades and zeros sit side by side). ``failed`` (same shape, bool): cells of runs that
-    diverged or went non-finite, marked with a cross."""
+    so decades and zeros sit side by side; at most ~12 tick labels an axis). ``failed`` (same
+    shape, bool): cells of runs that diverged or went non-finite, marked with a cross. Cells
+    whose value is inf or nan are grey and say so in the legend. ``marks``: ``(x value,
+    y value, label)`` tuples drawn as stars (e.g. the best combination)."""
     from matplotlib.colors import LogNorm
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     from ._common import fmt
 
     fig, axs = new_figure(height=4.5, sharex=False)
     ax = axs[0, 0]
     z = np.asarray(z, dtype=float)
-    finite = z[np.isfinite(z) & (z > 0)] if log_color else z[np.isfinite(z)]
+    ok = np.isfinite(z) & (z > 0) if log_color else np.isfinite(z)
+    finite = z[ok]
     norm = LogNorm(finite.min(), finite.max()) if log_color and finite.size else None
-    im = ax.imshow(z, origin="lower", aspect="auto", norm=norm, cmap="viridis")
-    ax.set_xticks(range(len(x)), [fmt(v) for v in x], rotation=45)
-    ax.set_yticks(range(len(y)), [fmt(v) for v in y])
+    cmap = matplotlib_cmap("viridis").with_extremes(bad="0.8")
+    im = ax.imshow(np.where(ok, z, np.nan), origin="lower", aspect="auto", norm=norm, cmap=cmap)
+    xi, yi = _ticks(x), _ticks(y)
+    ax.set_xticks(xi, [fmt(x[i]) for i in xi], rotation=45)
+    ax.set_yticks(yi, [fmt(y[i]) for i in yi])
     ax.set_xlabel(symbol(x_axis))
     ax.set_ylabel(symbol(y_axis))
     fig.colorbar(im, ax=ax, label=zlabel)
+    handles = []
+    if (~np.isfinite(z)).any():
+        kinds = sorted({"inf" if np.isinf(v) else "nan" for v in z[~np.isfinite(z)]})
+        handles.append(Patch(color="0.8", label=" / ".join(kinds) + " (no value)"))
     if failed is not None and np.any(failed):
         rows, cols = np.nonzero(failed)
-        ax.plot(cols, rows, "rx", ms=10, mew=2, ls="none", label="failed run")
-        ax.legend(fontsize=8, loc="upper left")
+        ms = 10 if z.size <= 100 else 4
+        handles += ax.plot(cols, rows, "rx", ms=ms, mew=1.5, ls="none", label="failed run")
+    if contour is not None and np.nanmin(z) < contour[0] < np.nanmax(z):
+        cs = ax.contour(np.where(np.isfinite(z), z, np.nan), levels=[contour[0]], colors="w")
+        handles.append(Line2D([], [], color="w", label=contour[1]))
+        del cs
+    for xv, yv, lab in marks:
+        j, i = int(np.argmin(np.abs(x - xv))), int(np.argmin(np.abs(y - yv)))
+        handles += ax.plot(j, i, "*", color="red", mec="white", ms=16, ls="none", label=lab)
+    if handles:
+        leg = ax.legend(handles=handles, fontsize=8, loc="upper left", facecolor="0.5")
+        leg.get_frame().set_alpha(0.6)
     if title:
-        ax.set_title(title)
+        ax.set_title(title, fontsize=10)
     return fig
+
+
+def matplotlib_cmap(name: str):
+    import matplotlib
+
+    return matplotlib.colormaps[name].copy()

@@ -7,10 +7,12 @@ match to a relative tolerance of 1e-9. Metrics with a component: ``"ise:q"``.
 
 from __future__ import annotations
 
+import difflib
+
 import numpy as np
 
 from .. import parameters as _names
-from ._common import label
+from ._common import label, symbol
 from .metrics import heatmap, metric_curves
 from .time_history import time_histories
 from .weights import weight_histories
@@ -166,18 +168,83 @@ def weights_figure(res, combos, *, weights: str = "direct", title: str = ""):
     )
 
 
+def _analysis_fields(res) -> tuple[dict, dict]:
+    """The file's ``analysis/`` group (``hafc analyze``), read once per Results object."""
+    cached = getattr(res, "_hafc_analysis", None)
+    if cached is None:
+        from ..io.analysis_store import read_analysis_with_attrs
+
+        try:
+            cached = read_analysis_with_attrs(res.path)
+        except Exception:  # no analysis group (or unreadable): no analysis variables
+            cached = ({}, {})
+        res._hafc_analysis = cached
+    return cached
+
+
+RATE_LABELS = ("p", "q", "r")
+
+
 def _metric_values(res, metric: str) -> tuple[np.ndarray, str]:
+    """``(values (n,), label)`` of a metric of the sweep or a variable of its ``analysis/``
+    group (``hafc analyze``; e.g. ``plant_delay_margin_s:q``), one component where it has
+    several (``ise:q``; analysis variables are per rate axis p, q, r)."""
     name, _, comp = metric.partition(":")
-    vals = res.metric(name)
-    if vals.ndim > 1:
-        if not comp:
-            labels = res.component_labels(name)
-            raise FigureError(
-                f"metric '{name}' has components; write {name}:<one of {', '.join(labels)}>"
-            )
-        i, lab = _component_index(res, name, comp)
-        return vals[:, i], f"{name} ({lab})"
-    return vals, name
+    if name in res.metric_names:
+        vals = res.metric(name)
+        if vals.ndim > 1:
+            if not comp:
+                labels = res.component_labels(name)
+                raise FigureError(
+                    f"metric '{name}' has components; write {name}:<one of {', '.join(labels)}>"
+                )
+            i, lab = _component_index(res, name, comp)
+            return vals[:, i], f"{name} ({lab})"
+        return vals, name
+    fields, attrs = _analysis_fields(res)
+    if name not in fields:
+        hint = "" if fields else f"; run `hafc analyze {res.path}` for the analysis variables"
+        close = difflib.get_close_matches(name, list(res.metric_names) + list(fields), n=1)
+        did = f" (did you mean '{close[0]}'?)" if close else ""
+        raise FigureError(
+            f"'{name}' is neither a metric nor an analysis variable of {res.path.name}{did}"
+            f"{hint}; metrics: {', '.join(res.metric_names)}"
+            + (f"; analysis: {', '.join(sorted(fields))}" if fields else "")
+        )
+    vals = np.asarray(fields[name])
+    long_name = attrs.get(name, {}).get("long_name", "")
+    if vals.ndim == 1:
+        return vals, name
+    if vals.ndim > 2:
+        raise FigureError(
+            f"analysis variable '{name}' has shape {vals.shape[1:]} per combination; only "
+            "per-axis variables (combination, rate) can be drawn"
+        )
+    if not comp:
+        raise FigureError(f"analysis variable '{name}' is per rate axis; write {name}:<p|q|r>")
+    if comp not in RATE_LABELS:
+        raise FigureError(f"analysis variable '{name}' has rates p, q, r; got '{comp}'")
+    short = long_name.split(";")[0].split(",")[0] if long_name else ""
+    lab = f"{name} ({comp})" + (f"\n{short}" if short and len(short) < 60 else "")
+    return vals[:, RATE_LABELS.index(comp)], lab
+
+
+def is_fraction(metric: str) -> bool:
+    """Metrics bounded in [0, 1] (or flags), drawn on a linear scale."""
+    name = metric.partition(":")[0]
+    return "fraction" in name or name.endswith("closed_loop_stable") or name == "status"
+
+
+def value_scale(metric: str, values) -> str:
+    """'linear' or 'log' for a metric's values: fractions and flags linear, positive values
+    spanning at least two decades log, everything else linear."""
+    if is_fraction(metric):
+        return "linear"
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if v.size >= 2 and np.all(v > 0) and v.max() / v.min() >= 100:
+        return "log"
+    return "linear"
 
 
 def _default_axes(res, combos, n: int) -> list[str]:
@@ -185,6 +252,39 @@ def _default_axes(res, combos, n: int) -> list[str]:
     if len(varying) < n:
         raise FigureError(f"need {n} varying grid axes, the selection varies {varying}")
     return varying[:n]
+
+
+def selection_text(res, combos, drawn: list[str]) -> str:
+    """The axes the selection holds fixed (those with several values in the file), e.g.
+    'μ = 0, η = 0': what a title should name besides the drawn axes."""
+    vals = res.values_at(combos)
+    fixed = [
+        a
+        for a in res.axis_names
+        if a not in drawn and len(res.axes[a]) > 1 and len(np.unique(vals[a])) == 1
+    ]
+    return label({a: vals[a][0] for a in fixed}, fixed)
+
+
+def _title(title: str, what: str, res, combos, drawn: list[str]) -> str:
+    if title:
+        return title
+    sel = selection_text(res, combos, drawn)
+    return f"{what.splitlines()[0]}, {res.path.name}" + (f" ({sel})" if sel else "")
+
+
+def _several(res, combos, drawn: list[str], what: str) -> FigureError:
+    vals = res.values_at(combos)
+    extra = [a for a in res.axis_names if a not in drawn and len(np.unique(vals[a])) > 1]
+    hint = ", ".join(
+        f"{a}=<one of {', '.join(f'{v:g}' for v in np.unique(vals[a])[:4])}"
+        + (", ...>" if len(np.unique(vals[a])) > 4 else ">")
+        for a in extra
+    )
+    return FigureError(
+        f"the selection matches several {what}: {', '.join(extra)} also vary; fix "
+        f"{'it' if len(extra) == 1 else 'them'} with --select {hint}"
+    )
 
 
 def metric_figure(res, combos, *, metric: str = "ise:q", x: str = "", title: str = ""):
@@ -197,10 +297,12 @@ def metric_figure(res, combos, *, metric: str = "ise:q", x: str = "", title: str
     groups: dict[tuple, list[int]] = {}
     for j, c in enumerate(combos):
         groups.setdefault(tuple(vals[a][j] for a in others), []).append(c)
+    if len(groups) > MAX_LINES:
+        raise _several(res, combos, [x], f"curves ({len(groups)}, at most {MAX_LINES} drawn)")
     status = res.metric("status") if "status" in res.metric_names else np.zeros(res.n, int)
     curves, failed = [], []
     xs = None
-    for key, cs in list(groups.items())[:MAX_LINES]:
+    for key, cs in groups.items():
         cs = np.asarray(cs)
         order = np.argsort(res.param(x)[cs])
         cs = cs[order]
@@ -209,14 +311,47 @@ def metric_figure(res, combos, *, metric: str = "ise:q", x: str = "", title: str
         failed.append(status[cs] > 0)
     if len({len(c[1]) for c in curves}) > 1:
         raise FigureError("curves differ in length; fix the other axes with --select")
-    positive = np.all(y[combos][np.isfinite(y[combos])] > 0)
+    sel = y[combos]
+    if not np.isfinite(sel).any():
+        raise FigureError(f"every selected value of {metric} is inf or nan: nothing to draw")
     return metric_curves(
-        xs, curves, x_axis=x, ylabel=ylab, title=title, logy=bool(positive), failed=failed
+        xs,
+        curves,
+        x_axis=x,
+        ylabel=ylab,
+        title=_title(title, f"{ylab} versus {symbol(x)}", res, combos, [x]),
+        logy=value_scale(metric, sel) == "log",
+        failed=failed,
     )
 
 
+def heatmap_grid(res, combos, z, x: str, y: str):
+    """``(xu, yu, grid, failed)``: ``z`` of the combinations on the (y, x) cells; a cell
+    matched by two combinations (another axis varies) is an error, not a silent choice."""
+    xv, yv = res.param(x)[combos], res.param(y)[combos]
+    xu, yu = np.unique(xv), np.unique(yv)
+    status = res.metric("status") if "status" in res.metric_names else np.zeros(res.n, int)
+    grid = np.full((len(yu), len(xu)), np.nan)
+    failed = np.zeros(grid.shape, bool)
+    filled = np.zeros(grid.shape, bool)
+    for c, a, b in zip(combos, xv, yv, strict=True):
+        i, j = np.searchsorted(yu, b), np.searchsorted(xu, a)
+        if filled[i, j]:
+            raise _several(res, combos, [x, y], "slices")
+        grid[i, j], failed[i, j], filled[i, j] = z[c], status[c] > 0, True
+    return xu, yu, grid, failed
+
+
 def heatmap_figure(
-    res, combos, *, metric: str = "ise:q", x: str = "", y: str = "", title: str = ""
+    res,
+    combos,
+    *,
+    metric: str = "ise:q",
+    x: str = "",
+    y: str = "",
+    title: str = "",
+    marks=(),
+    contour=None,
 ):
     z, zlab = _metric_values(res, metric)
     if not x or not y:
@@ -228,17 +363,10 @@ def heatmap_figure(
             raise FigureError(f"'{a}' is not a grid axis (axes: {', '.join(res.axis_names)})")
     if x == y:
         raise FigureError(f"a heatmap needs two different grid axes, got x = y = '{x}'")
-    xv, yv = res.param(x)[combos], res.param(y)[combos]
-    xu, yu = np.unique(xv), np.unique(yv)
-    status = res.metric("status") if "status" in res.metric_names else np.zeros(res.n, int)
-    grid = np.full((len(yu), len(xu)), np.nan)
-    failed = np.zeros(grid.shape, bool)
-    filled = np.zeros(grid.shape, bool)
-    for c, a, b in zip(combos, xv, yv, strict=True):
-        i, j = np.searchsorted(yu, b), np.searchsorted(xu, a)
-        if not filled[i, j]:  # first match wins; fix other axes with --select
-            grid[i, j], failed[i, j], filled[i, j] = z[c], status[c] > 0, True
-    positive = bool(np.all(grid[np.isfinite(grid)] > 0))
+    xu, yu, grid, failed = heatmap_grid(res, combos, z, x, y)
+    if not np.isfinite(grid).any():
+        kinds = "inf" if np.isinf(grid).all() else "inf or nan"
+        raise FigureError(f"every selected value of {metric} is {kinds}: nothing to colour")
     return heatmap(
         xu,
         yu,
@@ -246,10 +374,30 @@ def heatmap_figure(
         x_axis=x,
         y_axis=y,
         zlabel=zlab,
-        title=title,
-        log_color=positive,
+        title=_title(title, f"{zlab} over {symbol(x)} x {symbol(y)}", res, combos, [x, y]),
+        log_color=value_scale(metric, grid) == "log",
         failed=failed,
+        marks=marks,
+        contour=contour,
     )
+
+
+def default_output(
+    results, kind: str, *, metric: str = "", x: str = "", y: str = "", select=()
+) -> str:
+    """The figure's own file name beside the results file, e.g.
+    ``mu.heatmap_ise-q_gamma_mu.png``: another figure of the same file does not overwrite it."""
+    from pathlib import Path
+
+    parts = [kind]
+    if kind in ("metric", "heatmap"):
+        parts.append(metric.replace(":", "-"))
+    parts += [a for a in (x, y) if a]
+    if select:
+        sel = ";".join(select) if not isinstance(select, str) else select
+        parts.append("".join(ch if ch.isalnum() or ch in ".-" else "-" for ch in sel))
+    stem = "_".join(p for p in parts if p)
+    return str(Path(results).with_suffix(f".{stem}.png"))
 
 
 def figure(
@@ -278,7 +426,8 @@ def figure(
         from .sweep_rootlocus import RootLocusError, rootlocus_figure
 
         try:
-            return rootlocus_figure(res, combos, title=title)
+            fig = rootlocus_figure(res, combos, title=title)
         except RootLocusError as exc:
             raise FigureError(str(exc)) from None
+        return fig
     raise FigureError(f"unknown figure kind '{kind}'")

@@ -87,4 +87,9 @@ def rootlocus_figure(res, combos, *, rates=None, title: str = "", gamma_mode: st
         f"{extra})",
     )
     axs[0, 0].title.set_fontsize(9)
+    picked = ", ".join(f"{a} = {float(res.param(a)[c]):g}" for a in res.axis_names)
+    fig.hafc_note = (
+        f"root locus: combination {c} ({picked}), the highest {LEARNING_RATE[law]} of the "
+        f"{len(combos)} selected; choose another with --select"
+    )
     return fig

@@ -8,6 +8,7 @@ from .runner import run_sweep as run_sweep
 from .spec import DEFAULT_OUTPUT as DEFAULT_OUTPUT
 from .spec import SpecError as SpecError
 from .spec import SweepSpec as SweepSpec
+from .spec import default_map_spec as default_map_spec
 from .spec import default_spec as default_spec
 from .spec import load_spec as load_spec
 from .spec import loads_spec as loads_spec

@@ -360,8 +360,13 @@ def load_spec(path: str | Path) -> SweepSpec:
     return loads_spec(path.read_text(), where=str(path))
 
 
-# The README's main-job command (`hafc sweep` with no argument) runs this: the paper's Fig. 4
-# study (direct adaptive law, no e-modification, Gamma over decades including no adaptation).
+# The README's main-job command (`hafc sweep` with no argument, hafc_jax/cli/_default_job.py)
+# runs two sweeps on the damaged GTM (configs/gtm_damaged_wing.toml, dt = 10 ms):
+# DEFAULT_SPEC_TOML, the paper's Fig. 4 curves (direct law, mu = 0, Gamma over decades incl. no
+# adaptation, with histories, the config's 20 s), and DEFAULT_MAP_TOML, a Gamma x mu map of
+# 32 x 32 = 1024 combinations over 10 s (the doublet, 1-9 s, and 1 s after: half the cost, so
+# that the job stays under 3 minutes on a shared 2-core machine), metrics only (a small file),
+# which `hafc analyze`'s analysis then covers.
 DEFAULT_SPEC_TOML = """\
 name = "default_fig04_direct_gamma"
 description = "Paper Fig. 4-5: direct adaptive law, mu = 0, Gamma over decades incl. none"
@@ -387,11 +392,41 @@ title = "Pitch rate, direct adaptive law (mu = 0)"
 kind = "weights"
 file = "default_weights.png"
 """
+# Gamma = 0 and 10^1..10^4 in tenths of a decade; mu = 0 and 10^-2..10^0 in fifteenths of a
+# decade: 32 x 32 = 1024 combinations, four chunks of 256 (none padded). Gamma mu stays <= 1e4,
+# where RK4 at dt = 10 ms still resolves the e-modification's rate Gamma mu sup||e'Pb||
+# (at Gamma = 1e4, mu = 10 it diverges numerically at 10 ms, not at 1 ms).
+DEFAULT_MAP_TOML = """\
+name = "default_map_direct_gamma_mu"
+description = "Gamma x mu map of the direct law with e-modification on the damaged GTM"
+base = "configs/gtm_damaged_wing.toml"
+
+[overrides]
+direct = true
+indirect = "none"
+duration_s = 10.0
+
+[grid]
+gamma = {logspace = [1, 4, 31], prepend = [0.0]}
+mu = {logspace = [-2, 0, 31], prepend = [0.0]}
+
+[output]
+histories = false
+"""
 DEFAULT_OUTPUT = "out/default_sweep.h5"
+# The delay margin the main job's "best combination" must keep: the analysis' predicted margin
+# at the plant input, pitch axis (analysis variable plant_delay_margin_s:q), in seconds.
+DEFAULT_DELAY_MARGIN_S = 0.05
 
 
 def default_spec() -> SweepSpec:
+    """The main job's Fig. 4 curves (DEFAULT_SPEC_TOML)."""
     return loads_spec(DEFAULT_SPEC_TOML, where="<default sweep>")
+
+
+def default_map_spec() -> SweepSpec:
+    """The main job's Gamma x mu map (DEFAULT_MAP_TOML)."""
+    return loads_spec(DEFAULT_MAP_TOML, where="<default map>")
 
 
 def resolve_base(spec_base: str, spec_path: str | Path | None = None) -> Path:

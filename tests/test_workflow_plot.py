@@ -1,0 +1,174 @@
+"""Issue 11 items 1-2: `hafc plot` of analysis variables, scales, titles, names and refusals;
+the main job's pipeline (two sweeps, the analysis, figures, the margin-keeping best) on a tiny
+linear-plant grid (NASA's synthetic model: no trim), its best checked by brute force."""
+
+from __future__ import annotations
+
+import json
+import types
+
+import h5py
+import numpy as np
+import pytest
+
+from hafc_jax.cli.main import main
+
+pytest.importorskip("hafc_jax.closed_loop")
+
+CONFIG = """
+plant = "linear"
+linear_model = "nasa_synthetic"
+dt = 0.01
+duration_s = 1.5
+save_every = 5
+direct = true
+kp = [2.0, 3.0, 4.0]
+ki = [2.5, 3.0, 1.5]
+pe_window_s = [0.5, 1.5]
+"""
+GRID = "[grid]\ngamma = [0.0, 10.0, 1000.0]\nmu = [0.0, 0.5]\neta = [0.0, 0.1]\n"
+
+
+@pytest.fixture(scope="module")
+def analysed(tmp_path_factory):
+    d = tmp_path_factory.mktemp("wfplot")
+    (d / "lin.toml").write_text(CONFIG)
+    spec = d / "tiny.toml"
+    spec.write_text(f'name = "tiny"\nbase = "lin.toml"\n{GRID}')
+    out = d / "tiny.h5"
+    assert main(["sweep", str(spec), "-o", str(out), "--no-progress"]) == 0
+    assert main(["analyze", str(out)]) == 0
+    return d, out
+
+
+def _axes_of(png):
+    from matplotlib.image import imread
+
+    return imread(png).shape
+
+
+def test_heatmap_of_an_analysis_variable(analysed, capsys):
+    d, out = analysed
+    code = main(
+        ["plot", str(out), "--kind", "heatmap", "--metric", "plant_delay_margin_s:q",
+         "--x", "gamma", "--y", "mu", "--select", "eta=0"]
+    )  # fmt: skip
+    assert code == 0
+    png = capsys.readouterr().out.strip().splitlines()[-1]
+    # named from the figure, beside the file
+    assert png == str(d / "tiny.heatmap_plant_delay_margin_s-q_gamma_mu_eta-0.png")
+    assert len(_axes_of(png)) == 3
+
+
+def test_analysis_variable_values_title_and_scale(analysed):
+    from hafc_jax.io import Results
+    from hafc_jax.plotting.sweep_figures import figure
+
+    _, out = analysed
+    with h5py.File(out, "r") as f:
+        dm = f["analysis/plant_delay_margin_s"][:, 1]
+        eta, mu, gam = f["param_eta"][...], f["param_mu"][...], f["param_gamma"][...]
+    with Results(out) as res:
+        fig = figure(res, "metric", select_text=["eta=0,mu=0.5"], metric="plant_delay_margin_s:q")
+        ax = fig.axes[0]
+        x, y = ax.lines[0].get_data()
+        keep = (eta == 0) & (mu == 0.5)
+        order = np.argsort(gam[keep])
+        np.testing.assert_allclose(x, gam[keep][order])
+        np.testing.assert_allclose(y, dm[keep][order])  # the stored analysis, not a metric
+        # the title names the selection (the fixed axes)
+        assert "μ = 0.5" in ax.get_title() and "η = 0" in ax.get_title()
+        # a fraction is drawn on a linear axis even when it spans decades
+        fig = figure(res, "metric", select_text=["eta=0,mu=0"], metric="hf_fraction")
+        assert fig.axes[0].get_yscale() == "linear"
+
+
+def test_value_scale_rules():
+    from hafc_jax.plotting.sweep_figures import value_scale
+
+    assert value_scale("hf_fraction", [1e-4, 0.5]) == "linear"
+    assert value_scale("ise:q", [1e-4, 0.5]) == "log"
+    assert value_scale("ise:q", [0.1, 0.5]) == "linear"
+    assert value_scale("plant_delay_margin_s:q", [0.0, 1.0]) == "linear"
+
+
+def test_several_slices_are_refused(analysed, capsys):
+    _, out = analysed
+    code = main(["plot", str(out), "--kind", "heatmap", "--x", "gamma", "--y", "mu"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "several slices" in err and "eta" in err and "--select" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_unknown_variable_and_missing_component(analysed, capsys):
+    _, out = analysed
+    assert main(["plot", str(out), "--kind", "heatmap", "--metric", "plant_delay_margn_s:q",
+                 "--select", "eta=0"]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "did you mean 'plant_delay_margin_s'" in err
+    assert main(["plot", str(out), "--kind", "heatmap", "--metric", "plant_delay_margin_s",
+                 "--select", "eta=0"]) == 2  # fmt: skip
+    assert "per rate axis" in capsys.readouterr().err
+
+
+def test_all_inf_heatmap_is_an_error_not_a_blank(analysed, capsys):
+    _, out = analysed
+    with h5py.File(out, "r") as f:
+        gm = f["analysis/lr_gain_margin"][...]
+    assert np.all(np.isinf(gm[:, 1]))  # the learning-rate loop has no phase crossover here
+    code = main(["plot", str(out), "--kind", "heatmap", "--metric", "lr_gain_margin:q",
+                 "--select", "eta=0"])  # fmt: skip
+    assert code == 2
+    assert "is inf" in capsys.readouterr().err
+
+
+def test_rootlocus_says_which_combination(analysed, capsys):
+    _, out = analysed
+    assert main(["plot", str(out), "--kind", "rootlocus", "--select", "mu=0.5,eta=0"]) == 0
+    text = capsys.readouterr().out
+    with h5py.File(out, "r") as f:
+        g, mu, eta = f["param_gamma"][...], f["param_mu"][...], f["param_eta"][...]
+    c = int(np.flatnonzero((mu == 0.5) & (eta == 0) & (g == 1000.0))[0])
+    assert f"combination {c} (gamma = 1000, mu = 0.5, eta = 0)" in text
+    assert "highest gamma" in text
+
+
+def test_main_job_pipeline_and_its_best(analysed, capsys):
+    from hafc_jax.cli._default_job import paths, run_default_job
+    from hafc_jax.sweep import loads_spec
+
+    d, _ = analysed
+    curves = loads_spec(f'name = "c"\nbase = "{d / "lin.toml"}"\n[grid]\ngamma = [0.0, 100.0]\n')
+    grid = loads_spec(
+        f'name = "m"\nbase = "{d / "lin.toml"}"\n[grid]\ngamma = [0.0, 10.0, 100.0, 1000.0]\n'
+        "mu = [0.0, 0.1, 1.0]\n[output]\nhistories = false\n"
+    )
+    out = d / "job" / "main.h5"
+    args = types.SimpleNamespace(
+        spec=None, output=str(out), resume=False, overwrite=False, batch_size=None, sets=[],
+        no_progress=True, memory_cap=None, max_file_size=None,
+    )  # fmt: skip
+    required = 0.2
+    assert run_default_job(args, curves, grid, delay_margin_s=required) == 0
+    text = capsys.readouterr().out
+    p = paths(out)
+    for key in ("map", "curves", "time", "ise", "hf", "delay", "summary"):
+        assert p[key].is_file(), key
+    with h5py.File(p["map"], "r") as f:
+        assert "analysis" in f and not any(k.startswith("history_") for k in f)
+        ise, st = f["ise"][:, 1], f["status"][...]
+        dm = f["analysis/plant_delay_margin_s"][:, 1]
+        stable = f["analysis/plant_closed_loop_stable"][:, 1]
+        gam, mu = f["param_gamma"][...], f["param_mu"][...]
+    keep = (st == 0) & (stable == 1) & (dm >= required)
+    assert 0 < keep.sum() < len(keep)  # the requirement decides something here
+    c = int(np.flatnonzero(keep)[np.argmin(ise[keep])])
+    summary = json.loads(p["summary"].read_text())
+    b = summary["best_keeping_margin"]
+    assert b["combination"] == c and b["gamma"] == gam[c] and b["mu"] == mu[c]
+    assert b["predicted_delay_margin_s"] >= required
+    assert summary["best_unconstrained"]["ise_q"] <= b["ise_q"]
+    assert summary["run"]["duration_s"] == 1.5 and summary["run"]["grid"]["mu"] == [0, 0.1, 1]
+    assert f"Gamma = {gam[c]:g}, mu = {mu[c]:g} (combination {c})" in text
+    assert "delay margin >= 200 ms" in text
