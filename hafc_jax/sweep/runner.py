@@ -116,9 +116,7 @@ def run_sweep(
     before anything is traced, and before the file is created. A batch larger than the grid is
     clamped to it.
     """
-    import jax
-
-    from hafc_jax.io import SweepWriter, make_layout, provenance
+    from hafc_jax.io import SweepWriter
 
     out_path = Path(out_path)
     grid = expand(spec)
@@ -152,61 +150,21 @@ def run_sweep(
     else:
         if prepare is not None:
             prepare()
-        # Probe at the batch size most likely to run (the given one, or the grid up to the
-        # cap): JAX keeps the trace, so the first real chunk of that size is not traced again.
-        b0 = batch_size or min(grid.size, default_max_batch())
-        one = batched_params(grid, base_params, np.zeros(b0, dtype=np.int64))
-        # Shapes only (a trace, no compile). simulate_batch must not cache values computed
-        # during its first trace (closed_loop_backend builds the plant eagerly beforehand;
-        # jax.ensure_compile_time_eval() would make this safe for any function, at ~6x the
-        # tracing time on the closed loop).
-        # The flight condition (eas_kt, altitude_ft, damage_case) decides the trim on the host:
-        # it stays concrete in the probe, everything else is traced for its shape.
-        fixed = {k: v for k, v in _fields(one).items() if k in CONDITION_FIELDS}
-
-        def probe(p):
-            return simulate_batch(config, p._replace(**fixed) if fixed else p)
-
-        shapes = jax.eval_shape(probe, one)
-        per_run = tree_nbytes(shapes) // b0
-        given = batch_size is not None
-        if batch_size is None:
-            budget_bytes = min(budget_bytes or memory_budget_bytes(), cap)
-            batch_size = auto_batch_size(per_run, grid.size, budget_bytes)
-        budget.check_chunk(per_run, batch_size, cap, given=given)
-        metric_shapes = {k: (v.shape[1:], v.dtype) for k, v in _fields(shapes.metrics).items()}
-        history_shapes = None
-        if spec.output.histories:
-            history_shapes = {}
-            for k, v in _fields(shapes.history).items():
-                s = v.shape[1:]
-                if s:
-                    s = (len(range(0, s[0], stride)), *s[1:])
-                history_shapes[k] = (s, v.dtype)
-        layout = make_layout(
-            grid_dims=[(d.name, d.axes, d.size) for d in grid.dims],
-            grid_values=grid.values,
-            param_dtypes={k: np.asarray(v).dtype for k, v in _fields(base_params).items()},
-            metric_shapes=metric_shapes,
-            history_shapes=history_shapes,
+        batch_size, layout, attrs = plan_file(
+            spec,
+            grid,
+            config=config,
+            base_params=base_params,
+            simulate_batch=simulate_batch,
+            batch_size=batch_size,
+            budget_bytes=budget_bytes,
+            cap=cap,
+            digest=digest,
+            config_json=config_json,
+            out_path=out_path,
+            file_cap=file_cap,
+            extra_attrs=extra_attrs,
         )
-        stored = sum(
-            int(np.prod(fl.shape, dtype=np.int64)) * np.dtype(fl.dtype).itemsize
-            for fl in (*layout.params, *layout.metrics, *layout.history)
-        )
-        budget.check_file(grid.size, stored, budget.file_cap(out_path, file_cap), out_path)
-        attrs = {
-            "name": spec.name,
-            "description": spec.description,
-            "spec_toml": spec.source_toml,
-            "spec_json": spec.model_dump_json(),
-            "spec_hash": digest,
-            "config_json": config_json,
-            "batch_size": int(batch_size),
-            "history_stride": int(stride),
-            **provenance(),
-            **(extra_attrs or {}),
-        }
         writer = SweepWriter.create(
             out_path, layout, attrs, batch_size=batch_size, overwrite=overwrite or resume
         )
@@ -240,6 +198,112 @@ def run_sweep(
     return report
 
 
+def plan_file(
+    spec: SweepSpec,
+    grid: Grid,
+    *,
+    config,
+    base_params,
+    simulate_batch: Callable,
+    batch_size: int | None,
+    budget_bytes: int | None,
+    cap: int,
+    digest: str,
+    config_json: str,
+    out_path: Path,
+    file_cap: int | str | None,
+    extra_attrs: dict[str, str] | None = None,
+):
+    """(batch_size, layout, attrs) of a new results file: the shape probe (a trace), the batch
+    size (given, else from the memory budget), the chunk and file checks, and the root
+    attributes. Shared by run_sweep and the cluster driver (hafc_jax.sweep.cluster), so both
+    write the same file."""
+    import jax
+
+    from hafc_jax.io import make_layout, provenance
+
+    stride = spec.output.history_stride
+    # Probe at the batch size most likely to run (the given one, or the grid up to the
+    # cap): JAX keeps the trace, so the first real chunk of that size is not traced again.
+    b0 = batch_size or min(grid.size, default_max_batch())
+    one = batched_params(grid, base_params, np.zeros(b0, dtype=np.int64))
+    # Shapes only (a trace, no compile). simulate_batch must not cache values computed
+    # during its first trace (closed_loop_backend builds the plant eagerly beforehand;
+    # jax.ensure_compile_time_eval() would make this safe for any function, at ~6x the
+    # tracing time on the closed loop).
+    # The flight condition (eas_kt, altitude_ft, damage_case) decides the trim on the host:
+    # it stays concrete in the probe, everything else is traced for its shape.
+    fixed = {k: v for k, v in _fields(one).items() if k in CONDITION_FIELDS}
+
+    def probe(p):
+        return simulate_batch(config, p._replace(**fixed) if fixed else p)
+
+    shapes = jax.eval_shape(probe, one)
+    per_run = tree_nbytes(shapes) // b0
+    given = batch_size is not None
+    if batch_size is None:
+        budget_bytes = min(budget_bytes or memory_budget_bytes(), cap)
+        batch_size = auto_batch_size(per_run, grid.size, budget_bytes)
+    budget.check_chunk(per_run, batch_size, cap, given=given)
+    metric_shapes = {k: (v.shape[1:], v.dtype) for k, v in _fields(shapes.metrics).items()}
+    history_shapes = None
+    if spec.output.histories:
+        history_shapes = {}
+        for k, v in _fields(shapes.history).items():
+            s = v.shape[1:]
+            if s:
+                s = (len(range(0, s[0], stride)), *s[1:])
+            history_shapes[k] = (s, v.dtype)
+    layout = make_layout(
+        grid_dims=[(d.name, d.axes, d.size) for d in grid.dims],
+        grid_values=grid.values,
+        param_dtypes={k: np.asarray(v).dtype for k, v in _fields(base_params).items()},
+        metric_shapes=metric_shapes,
+        history_shapes=history_shapes,
+    )
+    stored = sum(
+        int(np.prod(fl.shape, dtype=np.int64)) * np.dtype(fl.dtype).itemsize
+        for fl in (*layout.params, *layout.metrics, *layout.history)
+    )
+    budget.check_file(grid.size, stored, budget.file_cap(out_path, file_cap), out_path)
+    attrs = {
+        "name": spec.name,
+        "description": spec.description,
+        "spec_toml": spec.source_toml,
+        "spec_json": spec.model_dump_json(),
+        "spec_hash": digest,
+        "config_json": config_json,
+        "batch_size": int(batch_size),
+        "history_stride": int(stride),
+        **provenance(),
+        **(extra_attrs or {}),
+    }
+    return batch_size, layout, attrs
+
+
+def chunk_rows(grid: Grid, base_params, chunk: np.ndarray, result, stride: int, histories: bool):
+    """What ``SweepWriter.write_chunk`` takes for the combinations ``chunk`` from one padded
+    batch's ``result``: (params, metrics, history, grid index, time), as NumPy arrays."""
+    import jax
+
+    result = jax.device_get(result)
+    n = len(chunk)
+    metrics = {k: np.asarray(v)[:n] for k, v in _fields(result.metrics).items()}
+    history = None
+    t = None
+    if histories:
+        hist = {k: np.asarray(v)[:n] for k, v in _fields(result.history).items()}
+        hist = {k: (v[:, ::stride] if v.ndim > 1 else v) for k, v in hist.items()}
+        t = hist.pop("t", None)
+        t = None if t is None else t[0]
+        history = hist
+    params = {
+        k: np.asarray(v)[:n] for k, v in _fields(batched_params(grid, base_params, chunk)).items()
+    }
+    index = dict(zip((d.name for d in grid.dims), grid.unravel(chunk), strict=True))
+    return params, metrics, history, index, t
+
+
 def _stored_batch(path: Path):
     from hafc_jax.io import read_attr
 
@@ -260,7 +324,6 @@ def _drive(
     histories,
     progress,
 ) -> SweepReport:
-    import jax
     from tqdm import tqdm
 
     t0 = time.perf_counter()
@@ -279,23 +342,9 @@ def _drive(
 
     def write(chunk, result):
         nonlocal first_dt, n_chunks
-        result = jax.device_get(result)
+        rows = chunk_rows(grid, base_params, chunk, result, stride, histories)
+        writer.write_chunk(chunk, *rows)
         n = len(chunk)
-        metrics = {k: np.asarray(v)[:n] for k, v in _fields(result.metrics).items()}
-        history = None
-        t = None
-        if histories:
-            hist = {k: np.asarray(v)[:n] for k, v in _fields(result.history).items()}
-            hist = {k: (v[:, ::stride] if v.ndim > 1 else v) for k, v in hist.items()}
-            t = hist.pop("t", None)
-            t = None if t is None else t[0]
-            history = hist
-        params = {
-            k: np.asarray(v)[:n]
-            for k, v in _fields(batched_params(grid, base_params, chunk)).items()
-        }
-        index = dict(zip((d.name for d in grid.dims), grid.unravel(chunk), strict=True))
-        writer.write_chunk(chunk, params, metrics, history, index, t)
         n_chunks += 1
         if n_chunks == 1:
             first_dt = time.perf_counter() - t0
