@@ -28,6 +28,24 @@ def add_parser(subparsers) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing output")
     p.add_argument("--batch-size", default=None, help="combinations per chunk (default: auto)")
     p.add_argument(
+        "--cluster",
+        default=None,
+        metavar="ADDRESS|local:N",
+        help="run on Dask: a scheduler address, or local:N for N local worker processes "
+        '(docs/cluster.md; needs pip install -e ".[cluster]")',
+    )
+    p.add_argument(
+        "--block-size",
+        default=None,
+        help="with --cluster: combinations per task, whole chunks (default: ~4 tasks a worker)",
+    )
+    p.add_argument(
+        "--shard-dir",
+        default=None,
+        help="with --cluster: where tasks write their shards (default: OUT.h5.shards; on a "
+        "file system every worker sees)",
+    )
+    p.add_argument(
         "--set",
         dest="sets",
         action="append",
@@ -128,6 +146,34 @@ def parse_batch_size(raw):
     return n
 
 
+def _cluster_options(args) -> dict:
+    """``--cluster/--block-size/--shard-dir`` -> run_cluster_sweep's keywords ({} without
+    --cluster); Dask missing is one line naming the extra to install."""
+    from hafc_jax.cli.main import UserError
+
+    cluster = getattr(args, "cluster", None)
+    block_raw, shard_dir = getattr(args, "block_size", None), getattr(args, "shard_dir", None)
+    if cluster is None:
+        if block_raw is not None or shard_dir is not None:
+            raise UserError("--block-size and --shard-dir go with --cluster")
+        return {}
+    from hafc_jax.sweep.cluster import ClusterError, require_dask
+
+    try:
+        require_dask()
+    except ClusterError as exc:
+        raise UserError(str(exc)) from None
+    block = None
+    if block_raw is not None:
+        try:
+            block = int(block_raw)
+        except ValueError:
+            block = 0
+        if block < 1:
+            raise UserError(f"--block-size must be a positive integer, got {block_raw!r}")
+    return {"cluster": cluster, "block_size": block, "shard_dir": shard_dir}
+
+
 def run(args) -> int:
     if not args.spec and getattr(args, "spec_obj", None) is None:  # the main job: two sweeps,
         from hafc_jax.cli._default_job import run_default_job  # the analysis, figures, summary
@@ -143,6 +189,7 @@ def run(args) -> int:
         raise UserError("--resume and --overwrite exclude each other")
     batch_size = parse_batch_size(args.batch_size)
     sets = parse_sets(args.sets)
+    cluster_kw = _cluster_options(args)
     try:
         if args.spec:
             spec = _load(args.spec, load_spec)
@@ -172,9 +219,13 @@ def run(args) -> int:
             config, params, sim, base = closed_loop_backend(spec, args.spec)
         except (OverflowError, ArithmeticError) as exc:  # e.g. a horizon of inf steps
             raise UserError(f"config: {' '.join(str(exc).split())}") from None
-        report = run_sweep(
+        sweep = run_sweep
+        if cluster_kw:
+            from hafc_jax.sweep.cluster import run_cluster_sweep as sweep
+        report = sweep(
             spec,
             out,
+            **cluster_kw,
             config=config,
             base_params=params,
             simulate_batch=sim,

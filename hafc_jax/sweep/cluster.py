@@ -1,0 +1,704 @@
+"""Sweeps on a Dask cluster (docs/cluster.md): blocks of whole chunks as Dask tasks, each
+writing its own shard, merged by the client into one results file.
+
+The grid's chunks are the single-machine runner's (``batch_size`` combinations, C order, the
+last padded); a block is ``block_size / batch_size`` consecutive chunks, one Dask task. A task
+runs its block's missing rows through the jitted ``simulate_batch`` (compiled once per worker
+process and reused by its later tasks) and writes them, chunk by chunk, into its shard
+(``hafc_jax.io.shards``) with its own done mask. The client holds the results file (created as
+``run_sweep`` creates it: same layout, same attributes) and merges each finished shard into it,
+then deletes the shard.
+
+Faults: a worker that dies mid-task loses at most that task's unwritten chunk, as Dask runs the
+task again on another worker and the task resumes its shard. A client that dies leaves the
+results file (its merged blocks) and the shards; ``--resume`` merges every shard of the same
+spec and code (``spec_hash``, ``code_hash``), then runs only the combinations still not done.
+
+Dask is optional (``pip install -e ".[cluster]"``): this module imports it only when a cluster
+sweep starts.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import math
+import os
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import budget
+from .chunking import iter_chunks, pad_indices
+from .grid import Grid, expand
+from .runner import (
+    SweepReport,
+    _check_axes,
+    _fields,
+    _stored_batch,
+    batched_params,
+    chunk_rows,
+    config_to_json,
+    plan_file,
+)
+from .spec import SpecError, SweepSpec, check_against_config, spec_hash
+
+INSTALL_HINT = (
+    '--cluster needs Dask distributed, which is not installed: pip install -e ".[cluster]" '
+    '(or pip install "dask[distributed]")'
+)
+# Default blocks: about this many per worker (load balance, bounded loss on a fault), each at
+# most MAX_BLOCK_CHUNKS chunks.
+BLOCKS_PER_WORKER = 4
+MAX_BLOCK_CHUNKS = 64
+PROGRESS_TOPIC = "hafc-progress"
+
+
+class ClusterError(SpecError):
+    """A cluster sweep that cannot start or go on (one line)."""
+
+
+def require_dask():
+    """The ``distributed`` module, or ClusterError saying what to install."""
+    try:
+        import distributed
+    except ImportError:
+        raise ClusterError(INSTALL_HINT) from None
+    return distributed
+
+
+# The parts of the package that decide the numbers of a results row (the physics, the
+# controller, the closed loop, the vendored data, the per-run parameters, the grid, the chunk
+# conversion and the writer); plotting, analysis, the CLI and docs are left out, so editing them
+# does not orphan a cluster sweep's shards.
+NUMERIC_PARTS = (
+    "__init__.py",
+    "parameters.py",
+    "aircraft",
+    "plant",
+    "control",
+    "closed_loop",
+    "cache",
+    "data",
+    "sweep/grid.py",
+    "sweep/chunking.py",
+    "sweep/runner.py",
+    "io/hdf5.py",
+)
+
+
+@functools.lru_cache(maxsize=1)
+def code_hash() -> str:
+    """sha256 of the files of NUMERIC_PARTS and of the JAX/NumPy versions: the code that decides
+    the numbers a shard holds. A shard, or a worker, of other code is refused."""
+    import jax
+    import jaxlib
+
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    files = []
+    for part in NUMERIC_PARTS:
+        q = root / part
+        files += [q] if q.is_file() else list(q.rglob("*"))
+    for p in sorted(files):
+        if p.is_file() and "__pycache__" not in p.parts and p.suffix not in (".pyc", ".pyo"):
+            h.update(p.relative_to(root).as_posix().encode() + b"\0")
+            h.update(hashlib.sha256(p.read_bytes()).digest())
+    h.update(f"jax {jax.__version__} jaxlib {jaxlib.__version__} numpy {np.__version__}".encode())
+    return h.hexdigest()
+
+
+# ---------------------------------------------------------------------------------------------
+# the worker side
+
+
+@dataclass(frozen=True)
+class Job:
+    """What every task needs, sent to each worker once (scattered): parameters and layouts, and
+    ``simulate_batch`` by reference (an importable function; never compiled code)."""
+
+    config: Any
+    base_params: Any  # RunParams of NumPy scalars
+    simulate_batch: Callable
+    grid: Grid
+    batch_size: int
+    stride: int
+    histories: bool
+    layout: Any  # hafc_jax.io.Layout of the whole results file
+    attrs: dict  # the shards' root attributes (the results file's, with code_hash)
+    shard_dir: str
+    code_hash: str
+    run_id: str
+    compilation_cache: bool
+    lock_wait_s: float = 60.0
+
+
+_WORKER: dict[str, Any] = {"tasks": 0, "compiles": 0, "listening": False}
+
+
+def _worker_setup(job: Job) -> None:
+    import jax
+
+    import hafc_jax
+
+    hafc_jax.enable_x64()  # the package sets no precision at import; the client ran in float64
+    if job.compilation_cache:
+        from hafc_jax.cache import enable_compilation_cache
+
+        enable_compilation_cache()
+    if not _WORKER["listening"]:
+        from jax._src.dispatch import BACKEND_COMPILE_EVENT
+
+        def count(event, duration_secs, **kw):
+            if event == BACKEND_COMPILE_EVENT:
+                _WORKER["compiles"] += 1
+
+        jax.monitoring.register_event_duration_secs_listener(count)
+        _WORKER["listening"] = True
+    mine = code_hash()
+    if mine != job.code_hash:
+        raise ClusterError(
+            f"worker {os.uname().nodename} pid {os.getpid()} runs other hafc-jax code (code "
+            f"hash {mine[:12]}) than the client ({job.code_hash[:12]}); install the same "
+            "checkout on every worker"
+        )
+
+
+def run_block(job: Job, start: int, stop: int, rows: np.ndarray) -> dict:
+    """One task: the rows ``rows`` (sorted combination numbers in ``start .. stop - 1``) that are
+    not done in the block's shard, chunk by chunk, into the shard. Returns its bookkeeping."""
+    import jax
+
+    from hafc_jax.io.shards import open_shard, shard_path
+
+    t0 = time.perf_counter()
+    _worker_setup(job)
+    compiles0 = _WORKER["compiles"]
+    t_setup = time.perf_counter() - t0
+    path = shard_path(job.shard_dir, start, stop)
+    writer = open_shard(
+        path,
+        job.layout,
+        job.attrs,
+        start=start,
+        stop=stop,
+        batch_size=job.batch_size,
+        wait_s=job.lock_wait_s,
+    )
+    t_open = time.perf_counter() - t0 - t_setup
+    t_call = t_wait = t_write = 0.0
+    n_run = 0
+    try:
+        done = writer.done
+        rows = np.asarray(rows, dtype=np.int64)
+        todo = rows[done[rows - start] == 0]
+        found = len(rows) - len(todo)
+        worker = None
+        try:
+            from distributed import get_worker
+
+            worker = get_worker()
+        except (ImportError, ValueError):
+            pass
+        topic = f"{PROGRESS_TOPIC}-{job.run_id}"
+
+        def write(chunk, result):
+            nonlocal t_wait, t_write, n_run
+            t1 = time.perf_counter()
+            jax.block_until_ready(result)
+            t2 = time.perf_counter()
+            out = chunk_rows(job.grid, job.base_params, chunk, result, job.stride, job.histories)
+            writer.write_chunk(chunk - start, *out)
+            t_wait += t2 - t1
+            t_write += time.perf_counter() - t2
+            n_run += len(chunk)
+            if worker is not None:
+                worker.log_event(topic, {"start": int(start), "n": len(chunk)})
+
+        # as the runner does: chunk k+1 is dispatched before chunk k is written
+        pending = None
+        for chunk in iter_chunks(todo, job.batch_size):
+            p = batched_params(job.grid, job.base_params, pad_indices(chunk, job.batch_size))
+            t1 = time.perf_counter()
+            result = job.simulate_batch(job.config, p)  # traces and compiles on first use
+            t_call += time.perf_counter() - t1
+            if pending is not None:
+                write(*pending)
+            pending = (chunk, result)
+        if pending is not None:
+            write(*pending)
+    finally:
+        writer.close()
+    _WORKER["tasks"] += 1
+    return {
+        "start": int(start),
+        "stop": int(stop),
+        "n_run": n_run,
+        "n_found_done": int(found),
+        "seconds": time.perf_counter() - t0,
+        "seconds_setup": t_setup,
+        "seconds_open": t_open,
+        "seconds_call": t_call,  # simulate_batch calls: dispatch, and the compile on first use
+        "seconds_wait": t_wait,  # waiting for the results
+        "seconds_compute": t_call + t_wait,
+        "seconds_write": t_write,
+        "compiles": _WORKER["compiles"] - compiles0,
+        "task_number": _WORKER["tasks"],  # 1 = this worker process's first task
+        "pid": os.getpid(),
+        "host": os.uname().nodename,
+        "recovered": writer.recovered is not None,
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# the client side
+
+
+@dataclass(frozen=True)
+class ClusterReport(SweepReport):
+    n_workers: int = 0
+    block_size: int = 0
+    n_blocks: int = 0
+    n_merged_at_start: int = 0  # rows of earlier shards merged by a resume
+    dashboard: str | None = None
+    tasks: tuple[dict, ...] = field(default_factory=tuple)  # run_block's bookkeeping, + client's
+
+
+def _open_client(cluster):
+    """(client, close) for a Client, ``local:N`` (a LocalCluster of N one-thread worker
+    processes, started for the run) or a scheduler address."""
+    distributed = require_dask()
+    if isinstance(cluster, distributed.Client):
+        return cluster, lambda: None
+    text = str(cluster).strip()
+    if text == "local" or text.startswith("local:"):
+        n_txt = text.partition(":")[2] or str(os.cpu_count() or 1)
+        try:
+            n = int(n_txt)
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise ClusterError(f"--cluster local:N needs a worker count N >= 1, got {text!r}")
+        import logging
+
+        lc = distributed.LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",  # a free port (8787 may be another user's)
+            silence_logs=logging.ERROR,
+        )
+        client = distributed.Client(lc)
+
+        def close():
+            client.close()
+            lc.close()
+
+        return client, close
+    try:
+        client = distributed.Client(text, timeout="30s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ClusterError(
+            f"cannot reach the Dask scheduler at {text}: {' '.join(str(exc).split())}"
+        ) from None
+    return client, client.close
+
+
+def _has_bokeh() -> bool:
+    try:
+        import bokeh  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _dashboard(client) -> str | None:
+    try:
+        info = client.scheduler_info()
+        if "dashboard" not in (info.get("services") or {}):
+            return None
+        return client.dashboard_link
+    except Exception:  # informative only
+        return None
+
+
+def plan_blocks(
+    todo: np.ndarray, n: int, batch_size: int, block_size: int
+) -> list[tuple[int, int, np.ndarray]]:
+    """(start, stop, rows) of each block with work: ``[start, stop)`` are whole chunks of the
+    single-machine runner (``block_size`` a multiple of ``batch_size``), rows its not-done ones."""
+    out = []
+    edges = np.arange(0, n, block_size, dtype=np.int64)
+    cut = np.searchsorted(todo, edges)
+    cut = np.append(cut, len(todo))
+    for i, start in enumerate(edges):
+        rows = todo[cut[i] : cut[i + 1]]
+        if len(rows):
+            out.append((int(start), int(min(start + block_size, n)), rows))
+    return out
+
+
+def default_block_chunks(n_chunks: int, n_workers: int) -> int:
+    """Chunks per block: about BLOCKS_PER_WORKER blocks a worker, at most MAX_BLOCK_CHUNKS."""
+    per = math.ceil(n_chunks / max(1, BLOCKS_PER_WORKER * max(1, n_workers)))
+    return int(min(MAX_BLOCK_CHUNKS, max(1, per)))
+
+
+def run_cluster_sweep(
+    spec: SweepSpec,
+    out_path: str | Path,
+    *,
+    config,
+    base_params,
+    simulate_batch: Callable,
+    cluster,
+    batch_size: int | None = None,
+    block_size: int | None = None,
+    shard_dir: str | Path | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    progress: bool = True,
+    budget_bytes: int | None = None,
+    extra_attrs: dict[str, str] | None = None,
+    prepare: Callable[[], object] | None = None,
+    memory_cap: int | str | None = None,
+    file_cap: int | str | None = None,
+    compilation_cache: bool | None = None,
+    lock_wait_s: float = 60.0,
+    log: Callable[[str], None] | None = None,
+) -> ClusterReport:
+    """``run_sweep`` on a Dask cluster: the same checks, the same results file, the work spread
+    as blocks of whole chunks over the workers (module docstring, docs/cluster.md).
+
+    ``cluster``: a ``distributed.Client``, ``"local:N"`` or a scheduler address. ``block_size``:
+    combinations per task, rounded up to whole chunks (default: about BLOCKS_PER_WORKER blocks a
+    worker). ``shard_dir``: where the tasks write their shards (default ``OUT.h5.shards``
+    beside the results file; it must be reachable by every worker under the same path).
+    ``compilation_cache``: turn JAX's persistent compilation cache on in the workers (default:
+    when it is on here). A cluster is connected to only when something is left to run.
+    """
+    from hafc_jax.io import ResultsFileError, SweepWriter
+    from hafc_jax.io.shards import (
+        check_shard,
+        list_shards,
+        merge_shard,
+        read_shard,
+        remove_shard,
+        shard_dir_for,
+        shard_path,
+    )
+
+    require_dask()
+    say = log or (lambda s: print(s, file=sys.stderr))
+    out_path = Path(out_path)
+    grid = expand(spec)
+    cap = budget.memory_cap(memory_cap)
+    budget.check_grid_size(grid.shape, cap)
+    budget.check_writable(out_path)
+    _check_axes(grid, base_params)
+    check_against_config(spec, config)
+    budget.check_simulation(config, cap)
+    if batch_size is not None:
+        if batch_size < 1:
+            raise SpecError(f"batch size must be >= 1, got {batch_size}")
+        batch_size = min(int(batch_size), grid.size)
+    if block_size is not None and block_size < 1:
+        raise SpecError(f"block size must be >= 1, got {block_size}")
+    config_json = config_to_json(config)
+    digest = spec_hash(spec, config_json)
+    mine = code_hash()
+    shards_at = Path(shard_dir) if shard_dir is not None else shard_dir_for(out_path)
+    if out_path.exists() and not (resume or overwrite):
+        raise ResultsFileError(
+            f"{out_path} exists; pass --resume to continue it or --overwrite to replace it"
+        )
+    # Shards left by an earlier run: checked before anything is touched.
+    infos = [read_shard(p) for p in list_shards(shards_at)]
+    if infos and not (resume or overwrite):
+        raise ResultsFileError(
+            f"{shards_at} holds {len(infos)} shards of an interrupted cluster sweep; pass "
+            "--resume to use them or --overwrite to discard them"
+        )
+    for info in infos:
+        if info.writer is not None:
+            raise ResultsFileError(
+                f"shard {info.path} is being written by a running task ({info.writer}); nothing "
+                "was changed. Wait for it to finish (or stop it) first"
+            )
+        if resume:
+            check_shard(info, digest, mine, grid.size)
+
+    t0 = time.perf_counter()
+    stride = spec.output.history_stride
+    layout = attrs = None
+    if resume and out_path.exists():
+        writer = SweepWriter.resume(out_path, digest)
+        given = batch_size is not None
+        try:
+            batch_size = min(batch_size or int(np.asarray(_stored_batch(out_path))), grid.size)
+        except BaseException:
+            writer.close()
+            raise
+    else:
+        if prepare is not None:
+            prepare()
+        given = batch_size is not None
+        batch_size, layout, attrs = plan_file(
+            spec,
+            grid,
+            config=config,
+            base_params=base_params,
+            simulate_batch=simulate_batch,
+            batch_size=batch_size,
+            budget_bytes=budget_bytes,
+            cap=cap,
+            digest=digest,
+            config_json=config_json,
+            out_path=out_path,
+            file_cap=file_cap,
+            extra_attrs=extra_attrs,
+        )
+        writer = SweepWriter.create(
+            out_path, layout, attrs, batch_size=batch_size, overwrite=overwrite or resume
+        )
+    close_client: Callable[[], None] | None = None
+    try:
+        n_merged0 = 0
+        for info in infos:  # we hold the results file's lock now
+            if resume:
+                n_merged0 += merge_shard(writer, info)
+            remove_shard(info.path)
+        done = writer.done
+        n_done0 = int(done.sum())
+        todo = np.flatnonzero(done == 0)
+        del done
+        base = dict(
+            path=out_path,
+            n_total=grid.size,
+            n_already_done=n_done0,
+            batch_size=batch_size,
+            n_merged_at_start=n_merged0,
+        )
+        if len(todo) == 0:
+            return ClusterReport(
+                **base,
+                n_run=0,
+                n_chunks=0,
+                seconds=time.perf_counter() - t0,
+                first_chunk_seconds=0.0,
+                **_recovered(writer),
+            )
+        if layout is None:  # a resume with work left: the shards' layout, from the probe
+            if prepare is not None:
+                prepare()
+            budget.check_chunk(
+                (budget.run_history_bytes(config) or 0) + budget.METRIC_BYTES_PER_RUN,
+                batch_size,
+                cap,
+                given=given,
+            )
+            _, layout, attrs = plan_file(
+                spec,
+                grid,
+                config=config,
+                base_params=base_params,
+                simulate_batch=simulate_batch,
+                batch_size=batch_size,
+                budget_bytes=budget_bytes,
+                cap=cap,
+                digest=digest,
+                config_json=config_json,
+                out_path=out_path,
+                file_cap=2**62,  # the file exists already; shards are transient
+                extra_attrs=extra_attrs,
+            )
+        if compilation_cache is None:
+            import jax
+
+            compilation_cache = bool(jax.config.jax_compilation_cache_dir)
+
+        client, close_client = _open_client(cluster)
+        n_workers = len(client.scheduler_info().get("workers", {}))
+        if block_size is None:
+            n_chunks = math.ceil(len(todo) / batch_size)
+            block = default_block_chunks(n_chunks, n_workers) * batch_size
+        else:
+            block = math.ceil(block_size / batch_size) * batch_size
+        blocks = plan_blocks(todo, grid.size, batch_size, block)
+        dashboard = _dashboard(client)
+        where = (
+            "local cluster" if str(cluster).startswith("local") else str(client.scheduler.address)
+        )
+        say(
+            f"hafc sweep: {len(blocks)} blocks of up to {block} combinations on {n_workers} "
+            f"Dask workers ({where}); dashboard: "
+            + (dashboard or "none")
+            + ("" if _has_bokeh() else " (its pages need bokeh: pip install bokeh)")
+        )
+        job = Job(
+            config=config,
+            base_params=type(base_params)(
+                **{k: np.asarray(v) for k, v in _fields(base_params).items()}
+            ),
+            simulate_batch=simulate_batch,
+            grid=grid,
+            batch_size=int(batch_size),
+            stride=int(stride),
+            histories=bool(spec.output.histories),
+            layout=layout,
+            attrs={**attrs, "code_hash": mine},
+            shard_dir=str(shards_at.resolve()),
+            code_hash=mine,
+            run_id=uuid.uuid4().hex[:12],
+            compilation_cache=bool(compilation_cache),
+            lock_wait_s=float(lock_wait_s),
+        )
+        shards_at.mkdir(parents=True, exist_ok=True)
+        stats = _drive(
+            client, job, blocks, writer, grid.size, n_done0, out_path, progress, shard_path
+        )
+        tasks, first_dt = stats
+        with_rows = sum(1 for t in tasks if t["n_run"])
+        report = ClusterReport(
+            **base,
+            n_run=int(sum(t["merged"] for t in tasks)),
+            n_chunks=int(sum(math.ceil(t["n_run"] / batch_size) for t in tasks)),
+            seconds=time.perf_counter() - t0,
+            first_chunk_seconds=first_dt,
+            n_workers=n_workers,
+            block_size=block,
+            n_blocks=with_rows,
+            dashboard=dashboard,
+            tasks=tuple(tasks),
+            **_recovered(writer),
+        )
+        try:
+            shards_at.rmdir()  # empty now: every shard was merged
+        except OSError:
+            pass
+        return report
+    finally:
+        writer.close()
+        if close_client is not None:
+            close_client()
+
+
+def _recovered(writer) -> dict:
+    who = writer.recovered
+    if who is None:
+        return {}
+    return {"recovered": who if isinstance(who, str) else who.describe()}
+
+
+def _drive(client, job, blocks, writer, n_total, n_done0, out_path, progress, shard_path):
+    """Submit one task per block, merge each finished shard, keep one progress bar."""
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    from hafc_jax.io.shards import merge_shard, read_shard, remove_shard
+
+    bar = tqdm(
+        total=n_total,
+        initial=n_done0,
+        unit="combo",
+        desc=out_path.name,
+        disable=not progress,
+        file=sys.stderr,
+        dynamic_ncols=True,
+        smoothing=0.1,
+    )
+    todo_of = {start: len(rows) for start, _, rows in blocks}
+    counted = dict.fromkeys(todo_of, 0)
+    finished: set[int] = set()
+    lock = threading.Lock()
+
+    def on_progress(event):
+        _, msg = event
+        with lock:
+            s = int(msg["start"])
+            if s in finished or s not in counted:
+                return
+            k = min(int(msg["n"]), todo_of[s] - counted[s])
+            counted[s] += k
+            bar.update(k)
+
+    topic = f"{PROGRESS_TOPIC}-{job.run_id}"
+    client.subscribe_topic(topic, on_progress)
+    t0 = time.perf_counter()
+    first_dt = None
+    tasks = []
+    futures = []
+    try:
+        job_f = client.scatter(job, broadcast=True, hash=False)
+        submitted = {}
+        for i, (start, stop, rows) in enumerate(blocks):
+            fut = client.submit(
+                run_block,
+                job_f,
+                start,
+                stop,
+                rows,
+                key=f"hafc-block-{job.run_id}-{start}",
+                pure=False,
+                priority=-i,  # in grid order
+            )
+            futures.append(fut)
+            submitted[fut.key] = time.perf_counter()
+        for fut in as_completed(futures):
+            try:
+                res = fut.result()
+            except Exception as exc:
+                start = int(str(fut.key).rsplit("-", 1)[1])
+                raise ClusterError(
+                    f"block {start}.. failed on the cluster ({type(exc).__name__}: "
+                    f"{' '.join(str(exc).split())[:300]}); the merged blocks are kept in "
+                    f"{out_path}, continue with --resume"
+                ) from None
+            t1 = time.perf_counter()
+            info = read_shard(shard_path(job.shard_dir, res["start"], res["stop"]))
+            merged = merge_shard(writer, info)
+            remove_shard(info.path)
+            t2 = time.perf_counter()
+            res = {
+                **res,
+                "merged": merged,
+                "seconds_merge": t2 - t1,
+                "seconds_client": t1 - submitted[fut.key],
+            }
+            tasks.append(res)
+            with lock:
+                s = res["start"]
+                finished.add(s)
+                bar.update(todo_of[s] - counted[s])
+                counted[s] = todo_of[s]
+            if first_dt is None:
+                first_dt = time.perf_counter() - t0
+    except BaseException:
+        client.cancel(futures)
+        raise
+    finally:
+        bar.close()
+        try:
+            client.unsubscribe_topic(topic)
+        except Exception:  # the connection may be gone
+            pass
+    return tasks, first_dt or 0.0
+
+
+__all__ = [
+    "ClusterError",
+    "ClusterReport",
+    "INSTALL_HINT",
+    "code_hash",
+    "plan_blocks",
+    "require_dask",
+    "run_block",
+    "run_cluster_sweep",
+]
