@@ -21,6 +21,8 @@ COMMANDS = (
     "inspect",
     "plot",
     "analyze",
+    "compare",
+    "study",
     "paper",
     "grad",
     "tune",
