@@ -15,7 +15,9 @@ def capsys_module():
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        rc = main(["linearize", "--json"])
+        rc = main(
+            ["linearize", "--damage", "0", "--eas-kt", "75", "--altitude-ft", "300", "--json"]
+        )
     assert rc == 0
     return json.loads(buf.getvalue())
 
@@ -29,7 +31,7 @@ def test_linearize_json(capsys_module):
     assert t["rudder_deg"] == pytest.approx(-0.0045, abs=1e-3)
     assert t["throttle_pct"] == pytest.approx(33.07, abs=1e-2)
     assert t["tas_kt"] == pytest.approx(75.330, abs=1e-2)
-    assert out["alpha_deg"] == t["alpha_deg"]
+    assert "alpha_deg" not in out  # the trim once, under "trim"
     lon_A = np.array(out["longitudinal"]["A"])
     lon_B = np.array(out["longitudinal"]["B"])
     lat_A = np.array(out["lateral"]["A"])

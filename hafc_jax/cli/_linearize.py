@@ -1,11 +1,17 @@
-"""``hafc linearize``: trim the GTM T2 and print NASA-form linear models.
+"""``hafc linearize``: trim the GTM T2 and print (or export) its linear models.
 
-JSON output: the trim (``alpha_deg``, ``elevator_deg``, ``aileron_deg``, ``rudder_deg``,
-``throttle_pct``, ``tas_kt``, plus ``beta_deg``, ``phi_deg``, ``theta_deg``, ``residual_max``),
-both at the top level and under ``"trim"``; ``longitudinal`` (states V ft/s, alpha rad, q rad/s,
-theta rad; input elevator per degree) and ``lateral`` (states beta rad, p, r rad/s, phi rad;
-inputs aileron, rudder per degree), each ``{"states", "inputs", "A", "B"}`` with B a matrix
-(one column per input); and ``rate_form`` {A1, A2, B} of Eq. (1) per rad.
+Defaults: the study point of configs/gtm_damaged_wing.toml (damage case 4, 100 kt EAS,
+1000 ft). ``--format json``: the condition, ``trim`` (``alpha_deg``, ``elevator_deg``,
+``aileron_deg``, ``rudder_deg``, ``throttle_pct``, ``tas_kt``, ``beta_deg``, ``phi_deg``,
+``theta_deg``, ``residual_max``), and the blocks ``longitudinal`` (states V ft/s, alpha rad,
+q rad/s, theta rad; input elevator per degree, as NASA's linmodel), ``lateral`` (states beta
+rad, p, r rad/s, phi rad; inputs aileron, rudder per degree) and ``full`` (the 8 states
+[V a b p q r phi theta]; inputs per rad), each ``{"states", "inputs", "outputs", "units", "A",
+"B", "C", "D"}`` (outputs = states: C = I, D = 0); ``rate_form`` (Eq. (1): ``A1`` = d
+omega_dot/d omega, 1/s; ``A2`` = d omega_dot/d [dV ft/s, dalpha rad, dbeta rad]; ``B`` = d
+omega_dot/d [aileron, elevator, rudder] per rad, with ``units``). ``--format mat``: the same as
+a MATLAB file (``hafc_jax.export.write_mat``, needs scipy); ``--format python-control``: the
+blocks as python-control ``StateSpace`` objects (``hafc_jax.export.statespace``).
 """
 
 from __future__ import annotations
@@ -15,19 +21,38 @@ import json
 import math
 
 TROPOPAUSE_FT = 36089.0
+FORMATS = ("text", "json", "mat", "python-control")
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "linearize",
-        help="trim the GTM T2 and print its linear models",
+        help="trim the GTM T2 and print or export its linear models",
         description="Trim the GTM T2 straight and level (zero sideslip, bank free, as NASA's "
-        "trimgtm) and linearise it with jax.jacfwd.",
+        "trimgtm) and linearise it with jax.jacfwd. Defaults: the study point (damage case 4, "
+        "100 kt EAS, 1000 ft; configs/gtm_damaged_wing.toml).",
     )
-    p.add_argument("--damage", type=int, default=0, help="damage case 0 (nominal) .. 6")
-    p.add_argument("--eas-kt", type=float, default=75.0, help="equivalent airspeed, kt")
-    p.add_argument("--altitude-ft", type=float, default=300.0, help="altitude, ft")
-    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument(
+        "--damage", type=int, default=4, help="damage case 0 (nominal) .. 6 (default: 4)"
+    )
+    p.add_argument(
+        "--eas-kt", type=float, default=100.0, help="equivalent airspeed, kt (default: 100)"
+    )
+    p.add_argument("--altitude-ft", type=float, default=1000.0, help="altitude, ft (default: 1000)")
+    p.add_argument(
+        "--format",
+        default="text",
+        choices=FORMATS,
+        help="text (default), json, mat (a MATLAB file, -o; needs scipy) or python-control "
+        "(StateSpace objects; needs python-control)",
+    )
+    p.add_argument("--json", action="store_true", help="the same as --format json")
+    p.add_argument(
+        "-o",
+        "--output",
+        default=None,
+        help="with --format mat: the file (default: out/linearize_case<D>_<EAS>kt_<ALT>ft.mat)",
+    )
     p.set_defaults(func=run)
 
 
@@ -86,26 +111,57 @@ def linearize_report(damage: int, eas_kt: float, altitude_ft: float) -> dict:
         "theta_deg": float(np.rad2deg(tr.theta)),
         "residual_max": residual,
     }
+    state_units = {"V": "ft/s", "alpha": "rad", "beta": "rad", "p": "rad/s", "q": "rad/s",
+                   "r": "rad/s", "phi": "rad", "theta": "rad"}  # fmt: skip
+
+    def block(states, inputs, A, B, input_unit):
+        n, m = np.asarray(A).shape[0], np.asarray(B).shape[1]
+        return {
+            "states": list(states),
+            "inputs": list(inputs),
+            "outputs": list(states),
+            "units": {
+                "states": [state_units[s.split("_")[0]] for s in states],
+                "inputs": input_unit,
+                "A": "d(state dot)/d(state), 1/s per the state units",
+                "B": f"d(state dot)/d(input), per {input_unit} of surface",
+            },
+            "A": mat(A),
+            "B": mat(B),
+            "C": np.eye(n).tolist(),
+            "D": np.zeros((n, m)).tolist(),
+        }
+
     return {
         "damage_case": damage,
         "eas_kt": eas_kt,
         "altitude_ft": altitude_ft,
-        **trim_out,
         "trim": trim_out,
-        "longitudinal": {
-            "states": ["V_ftps", "alpha_rad", "q_radps", "theta_rad"],
-            "inputs": ["elevator_deg"],
-            "A": mat(lin.lon_A),
-            "B": mat(lin.lon_B),
+        "longitudinal": block(
+            ["V_ftps", "alpha_rad", "q_radps", "theta_rad"], ["elevator_deg"],
+            lin.lon_A, lin.lon_B, "deg",
+        ),
+        "lateral": block(
+            ["beta_rad", "p_radps", "r_radps", "phi_rad"], ["aileron_deg", "rudder_deg"],
+            lin.lat_A, lin.lat_B, "deg",
+        ),
+        "full": block(
+            ["V_ftps", "alpha_rad", "beta_rad", "p_radps", "q_radps", "r_radps", "phi_rad",
+             "theta_rad"],
+            ["aileron_rad", "elevator_rad", "rudder_rad"], lin.A, lin.B, "rad",
+        ),
+        "rate_form": {
+            "equation": "omega_dot = A1 omega + A2 x + B delta (Eq. (1))",
+            "rates": ["p_radps", "q_radps", "r_radps"],
+            "x": ["dV_ftps", "dalpha_rad", "dbeta_rad"],
+            "inputs": ["aileron_rad", "elevator_rad", "rudder_rad"],
+            "units": {"A1": "1/s", "A2": "rad/s^2 per [ft/s, rad, rad]",
+                      "B": "rad/s^2 per rad of surface"},
+            "A1": mat(lin.A1),
+            "A2": mat(lin.A2),
+            "B": mat(lin.B_omega),
         },
-        "lateral": {
-            "states": ["beta_rad", "p_radps", "r_radps", "phi_rad"],
-            "inputs": ["aileron_deg", "rudder_deg"],
-            "A": mat(lin.lat_A),
-            "B": mat(lin.lat_B),
-        },
-        "rate_form": {"A1": mat(lin.A1), "A2": mat(lin.A2), "B": mat(lin.B_omega)},
-    }
+    }  # fmt: skip
 
 
 def _print_text(rep: dict) -> None:
@@ -124,17 +180,56 @@ def _print_text(rep: dict) -> None:
     )
     with np.printoptions(precision=5, suppress=True, linewidth=120):
         for key in ("longitudinal", "lateral"):
-            block = rep[key]
-            print(f"\n{key}: states {block['states']}, inputs {block['inputs']}")
-            print("A =\n", np.array(block["A"]))
-            print("B =\n", np.array(block["B"]))
+            b = rep[key]
+            print(f"\n{key}: x = {b['states']}, u = {b['inputs']} (B per degree); y = x")
+            for name in ("A", "B", "C", "D"):
+                print(f"{name} =\n{np.array(b[name])}")
+        rf = rep["rate_form"]
+        print(f"\nrate form, {rf['equation']}, per rad:")
+        print(f"  omega = {rf['rates']}, x = {rf['x']}, delta = {rf['inputs']}")
+        for name in ("A1", "A2", "B"):
+            print(f"{name} ({rf['units'][name]}) =\n{np.array(rf[name])}")
+
+
+def default_mat_path(args) -> str:
+    return f"out/linearize_case{args.damage}_{args.eas_kt:g}kt_{args.altitude_ft:g}ft.mat"
 
 
 def run(args: argparse.Namespace) -> int:
+    from .main import UserError
+
+    fmt = "json" if args.json else args.format
+    if args.output and fmt != "mat":
+        raise UserError("-o goes with --format mat")
     _check(args)
+    if fmt in ("mat", "python-control"):  # the optional package before the trim
+        from ..export import ExportError, _control, _scipy_io
+
+        try:
+            _scipy_io() if fmt == "mat" else _control()
+        except ExportError as exc:
+            raise UserError(str(exc)) from None
     rep = linearize_report(args.damage, args.eas_kt, args.altitude_ft)
-    if args.json:
+    if fmt == "json":
         print(json.dumps(rep, indent=1))
+    elif fmt == "mat":
+        from pathlib import Path
+
+        from ..export import write_mat
+        from ..plotting import OutputPathError, check_output_dir
+
+        out = Path(args.output or default_mat_path(args))
+        try:
+            check_output_dir(out.parent)
+        except OutputPathError as exc:
+            raise UserError(f"-o: {exc}") from None
+        out.parent.mkdir(exist_ok=True)
+        print(write_mat(out, rep))
+    elif fmt == "python-control":
+        from ..export import statespace
+
+        for block in ("longitudinal", "lateral"):
+            print(f"# {block}\n{statespace(rep, block)}\n")
     else:
         _print_text(rep)
     return 0
