@@ -280,6 +280,22 @@ def make_config(values: dict[str, Any]) -> SimConfig:
         raise ConfigError(_format_error(exc)) from None
 
 
+def find_config(path: str | Path) -> Path:
+    """A config path as the sweep specs resolve theirs: as given (absolute, or from the working
+    directory), then from the package's checkout (``configs/x.toml`` from any directory), then
+    the package's own ``configs/``. FileNotFoundError (one line) where none exists."""
+    p = Path(path)
+    if p.is_absolute() or p.is_file():
+        return p
+    pkg = Path(__file__).resolve().parents[1]  # hafc_jax/
+    for c in (pkg.parent / p, pkg / p, pkg / "configs" / p.name):
+        if c.is_file():
+            return c
+    raise FileNotFoundError(
+        f"config not found: {p} (looked in the working directory and in the package)"
+    )
+
+
 def load_config(
     path: str | Path | None = None,
     overrides: dict[str, Any] | None = None,
@@ -293,7 +309,7 @@ def load_config(
     refused where a number is due)."""
     values: dict[str, Any] = {}
     if path is not None:
-        path = Path(path)
+        path = find_config(path)
         try:
             data = tomllib.loads(path.read_text())
         except tomllib.TOMLDecodeError as exc:

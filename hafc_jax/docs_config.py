@@ -1,0 +1,214 @@
+"""The config reference, docs/config.md, generated from the pydantic ``SimConfig`` model and the
+run-parameter registry ``hafc_jax.parameters`` (every key: type, unit, default, allowed values,
+what it is, whether it recompiles). ``tests/test_workflow_config.py`` checks that the file equals
+what :func:`render` writes, and that every key has a description here.
+
+Regenerate: ``python -m hafc_jax.docs_config`` (writes docs/config.md of the checkout).
+"""
+
+from __future__ import annotations
+
+import math
+import typing
+from pathlib import Path
+
+from . import parameters as names
+
+# Sections in the order of the config files' [tables] (a table name is for the reader only:
+# `learning.gamma` and `gamma` are the same key).
+SECTIONS = {
+    "plant": ("plant", "linear_model", "eas_kt", "altitude_ft", "damage_case", "damage_onset_s",
+              "inversion_model"),
+    "integration": ("dt", "duration_s", "save_every", "controller", "checkpoint"),
+    "laws": ("direct", "indirect", "indirect_basis", "direct_basis_gain"),
+    "gains": ("kp", "ki", "ref_a", "inversion_floor"),
+    "command": ("command", "doublet_start_s", "doublet_half_period_s", "doublet_amplitude",
+                "multisine_amplitude", "multisine_freqs_hz", "multisine_start_s"),
+    "actuators": ("actuator", "actuator_tau_s", "position_limit", "rate_limit", "delay_max_s"),
+    "sensors and disturbances": ("accel_estimate", "accel_filter_tau_s", "delay_s",
+                                 "gyro_noise_std", "seed"),
+    "bounds": ("bound_rate", "bound_angle", "bound_speed_fraction", "bound_weight"),
+    "metrics": ("hf_cutoff_factor", "pe_window_s"),
+    "learning": ("gamma", "mu", "lam", "eta", "r"),
+}  # fmt: skip
+
+# Keys that are not run parameters: (unit, what it is, allowed values beyond the type).
+OTHER = {
+    "plant": ("", "truth model: the nonlinear GTM T2 or the linear rate plant of Eq. (1)", ""),
+    "linear_model": ("", "source of the linear plant: the GTM's own linearisation at the "
+                     "condition, or NASA's quoted nominal model with synthetic damage", ""),
+    "inversion_model": ("", "model the dynamic inversion uses: the nominal one, or the true "
+                        "one (linear plant only; for tests)", "'true' needs plant = 'linear'"),
+    "dt": ("s", "integration step (RK4)", "finite, > 0"),
+    "duration_s": ("s", "horizon of a run", "finite, > 0, a whole number of steps of dt"),
+    "save_every": ("", "history decimation: one saved sample every n steps", "integer >= 1"),
+    "controller": ("", "controller in continuous time (inside the RK4 stages), or sampled: "
+                   "evaluated once a step at t_k, its command held over the step", ""),
+    "checkpoint": ("", "rematerialise the scan's steps under jax.grad (memory for time)", ""),
+    "direct": ("", "the direct adaptive law (15) on", ""),
+    "indirect": ("", "indirect law: none, the Lyapunov law (17)-(18), or RLS (22)-(24)", ""),
+    "indirect_basis": ("", "basis of the indirect law: auto (reduced on the linear plant, the "
+                       "paper's GTM basis on the GTM), reduced, gtm", ""),
+    "kp": ("1/s", "proportional gain K_p per axis [p, q, r] (also kp_p, kp_q, kp_r)",
+           "each finite, > 0"),
+    "ki": ("1/s^2", "integral gain K_i per axis (also ki_p, ki_q, ki_r)", "each finite, > 0"),
+    "ref_a": ("rad/s", "reference-model bandwidth a per axis (also ref_a_p, ...)",
+              "each finite, > 0"),
+    "command": ("", "pitch-rate doublet, or a three-axis multisine", ""),
+    "multisine_amplitude": ("rad/s", "multisine amplitude per axis", "each finite"),
+    "multisine_freqs_hz": ("Hz", "multisine frequencies (their number fixes the structure)",
+                           "each finite, > 0"),
+    "actuator": ("", "ideal surfaces or first-order actuators with position and rate limits", ""),
+    "position_limit": ("rad", "surface position limits [aileron, elevator, rudder] "
+                       "(symmetric)", "each finite, > 0"),
+    "rate_limit": ("rad/s", "surface rate limits", "each finite, > 0"),
+    "delay_max_s": ("s", "longest transport delay the delay buffer holds", "finite, > 0, >= "
+                    "delay_s"),
+    "accel_estimate": ("", "angular acceleration for the laws: ideal (the true one) or a "
+                       "first-order derivative filter", ""),
+    "pe_window_s": ("s", "window [t0, t1) of the persistent-excitation levels (Eqs. (29), "
+                    "(30), (62))", "0 <= t0 < t1, t0 < duration_s; t1 may be inf"),
+}  # fmt: skip
+
+_RULES = {
+    names.NONNEGATIVE: "finite, >= 0",
+    names.POSITIVE: "finite, > 0",
+    names.FINITE: "finite",
+    names.INTEGER: "32-bit integer",
+    names.DAMAGE: "integer 0 (undamaged) .. 6",
+    names.ALTITUDE: f"0 <= h < {names.TROPOPAUSE_FT:g} (troposphere)",
+}
+
+
+def _type(annotation) -> tuple[str, str]:
+    """(type text, allowed choices) of a SimConfig annotation."""
+    origin = typing.get_origin(annotation)
+    if origin is typing.Literal:
+        choices = typing.get_args(annotation)
+        return "string", " \\| ".join(f"`{c!r}`".replace("'", '"') for c in choices)
+    if origin is tuple:
+        args = typing.get_args(annotation)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"list of {args[0].__name__}", ""
+        return f"list of {len(args)} {args[0].__name__}", ""
+    return getattr(annotation, "__name__", str(annotation)), ""
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "inf"
+        return f"{v:.6g}"
+    if isinstance(v, tuple | list):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def rows() -> list[dict[str, str]]:
+    """One row per SimConfig key: section, key, type, unit, default, allowed, description,
+    structure (whether a new value recompiles)."""
+    from .closed_loop import STRUCTURE_KEYS, SimConfig
+
+    static = {k.split(" ")[0] for k in STRUCTURE_KEYS}
+    fields = SimConfig.model_fields
+    placed = [k for keys in SECTIONS.values() for k in keys]
+    missing = sorted(set(fields) - set(placed))
+    if missing:
+        raise KeyError(f"config keys without a section in hafc_jax/docs_config.py: {missing}")
+    out = []
+    for section, keys in SECTIONS.items():
+        for key in keys:
+            f = fields[key]
+            typ, choices = _type(f.annotation)
+            if key in names.FIELDS:
+                p = names.FIELDS[key]
+                unit, what, allowed = p.unit, p.label, _RULES[p.rule]
+                if p.symbol not in (key, p.label):
+                    what = f"{what} ({p.symbol})"
+            elif key in OTHER:
+                unit, what, allowed = OTHER[key]
+            else:
+                raise KeyError(f"config key {key!r} has no description in hafc_jax/docs_config.py")
+            out.append(
+                {
+                    "section": section,
+                    "key": key,
+                    "type": typ,
+                    "unit": unit,
+                    "default": _fmt(f.default),
+                    "allowed": choices or allowed,
+                    "what": what,
+                    "static": "yes" if key in static else "",
+                }
+            )
+    return out
+
+
+HEADER = """\
+# Config reference
+
+Generated by `python -m hafc_jax.docs_config` from the pydantic model
+`hafc_jax.closed_loop.SimConfig` and the run-parameter registry `hafc_jax/parameters.py`; do
+not edit by hand (`tests/test_workflow_config.py` fails when this file and the generator
+differ).
+
+A config is a TOML file of flat keys; `[tables]` group them for the reader and their names are
+ignored, so `--set learning.gamma=100` and `--set gamma=100` are the same. An unknown key is an
+error that names the nearest known one. Per-axis keys `kp_p`, `kp_q`, `kp_r` (likewise `ki_*`,
+`ref_a_*`) set one entry of `kp` (`ki`, `ref_a`). Units are the package's: s, rad, rad/s, ft, kt
+(docs/design.md). Numbers are strict: `"4"` is not 4.
+
+*Run parameter*: also a sweep-grid axis, a batch (`vmap`) axis and a `jax.grad` input; a new
+value never recompiles. *Recompiles*: the key is part of the static `Structure` (the jit cache
+key, `closed_loop.STRUCTURE_KEYS`; for `multisine_freqs_hz` only its length).
+"""
+
+
+def render() -> str:
+    """The text of docs/config.md."""
+    lines = [HEADER]
+    current = None
+    for r in rows():
+        if r["section"] != current:
+            current = r["section"]
+            lines += [
+                "",
+                f"## {current}",
+                "",
+                "| key | type | unit | default | allowed | what | run parameter | recompiles |",
+                "|---|---|---|---|---|---|---|---|",
+            ]
+        run = "yes" if r["key"] in names.FIELDS else ""
+        cells = [f"`{r['key']}`", r["type"], r["unit"], f"`{r['default']}`", r["allowed"],
+                 r["what"], run, r["static"]]  # fmt: skip
+        lines.append("| " + " | ".join(c.replace("|", "\\|") if c.count("\\|") == 0 else c
+                                       for c in cells) + " |")  # fmt: skip
+    lines += [
+        "",
+        "Per-axis run parameters (sweep axes and `--set` keys; the stem sets all three): "
+        + ", ".join(
+            f"`{stem}` -> {', '.join(f'`{m}`' for m in members)}"
+            for stem, members in names.AXIS_GROUPS.items()
+        )  # fmt: skip
+        + ".",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def default_path() -> Path:
+    return Path(__file__).resolve().parents[1] / "docs" / "config.md"
+
+
+def write(path: str | Path | None = None) -> Path:
+    path = Path(path) if path is not None else default_path()
+    path.write_text(render())
+    return path
+
+
+if __name__ == "__main__":
+    print(write())
