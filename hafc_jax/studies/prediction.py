@@ -187,6 +187,18 @@ def refined_margins(cfg, gammas, alpha0, actuator_tau=None, with_freq=False):
 UNSTABLE_AT_ZERO_DELAY = 0.05
 
 
+def run_record(cfg, grid: dict, iterations: int) -> dict:
+    """What every number of a study result stands on: run length, step, plant and grid."""
+    return {
+        "duration_s": float(cfg.duration_s),
+        "dt": float(cfg.dt),
+        "plant": cfg.plant,
+        "damage_case": int(cfg.damage_case),
+        "grid": {k: [float(v) for v in np.asarray(g, float)] for k, g in grid.items()},
+        "bisection_iterations": int(iterations),
+    }
+
+
 def run_study(freq_gammas, delay_gammas, iterations, **overrides):
     cfg = study_config(**overrides)
     t0 = time.time()
@@ -202,6 +214,8 @@ def run_study(freq_gammas, delay_gammas, iterations, **overrides):
     return {
         "config": {**BASE, **overrides},
         "kp": list(cfg.kp), "ki": list(cfg.ki),
+        "run": run_record(cfg, {"gamma_frequency": freq_gammas, "gamma_delay": delay_gammas},
+                          iterations),
         "frequency": freq,
         "delay": {
             "gamma": list(map(float, delay_gammas)),
@@ -312,6 +326,7 @@ def run_gtm_study(gammas, iterations, lo=1e-3):
     wd = np.asarray(traj0.final.W)
     return {
         "plant": "gtm",
+        "run": run_record(cfg, {"gamma": gammas}, iterations),
         "config_file": "configs/gtm_damaged_wing.toml",
         "overrides": GTM_OVERRIDES,
         "kp": list(cfg.kp), "ki": list(cfg.ki), "dt": cfg.dt,

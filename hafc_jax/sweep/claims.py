@@ -27,6 +27,11 @@ import numpy as np
 SAME_AS_NONE = 1.25
 HF_TOLERANCE = 1.10
 PITCH = 1
+# The run length the thresholds above were set at and the verdicts stated at (the study's 20 s,
+# configs/gtm_damaged_wing.toml). A file of shorter runs gets "not checked at this length": at
+# 3 s, for instance, C1 and C2 read "holds" where the 20 s runs say "does not hold" (issue 11).
+# Its reading is still given in the evidence, marked as such.
+MIN_DURATION_S = 20.0
 
 
 @dataclass
@@ -36,6 +41,9 @@ class Claim:
     holds: bool | None  # None: not evaluated (its sweep file is missing)
     evidence: str
     values: dict = field(default_factory=dict)
+    # where the verdict came from: {file, duration_s, dt, plant, grid} of each file read
+    runs: list = field(default_factory=list)
+    too_short: bool = False  # runs shorter than MIN_DURATION_S: no verdict
 
     def __post_init__(self):
         if self.holds is not None:
@@ -43,6 +51,8 @@ class Claim:
 
     @property
     def verdict(self) -> str:
+        if self.too_short:
+            return "not checked at this length"
         return {True: "holds", False: "does not hold", None: "not evaluated"}[self.holds]
 
 
@@ -315,8 +325,38 @@ STATEMENTS = {
 }
 
 
-def evaluate(results_dir: str | Path) -> list[Claim]:
-    """Every claim from the sweep files in ``results_dir`` (missing file: not evaluated)."""
+def run_of(res) -> dict:
+    """What a verdict from this file stands on: its run length, step, plant and grid."""
+    try:
+        cfg = json.loads(res.attr("config_json") or "{}")
+    except ValueError:
+        cfg = {}
+    return {
+        "file": res.path.name,
+        "duration_s": cfg.get("duration_s"),
+        "dt": cfg.get("dt"),
+        "plant": cfg.get("plant"),
+        "grid": {a: [float(v) for v in np.asarray(vals)] for a, vals in res.axes.items()},
+    }
+
+
+def _gate(claim: Claim, runs: list[dict], min_duration_s: float) -> Claim:
+    claim.runs = runs
+    short = [r for r in runs if r["duration_s"] is not None and r["duration_s"] < min_duration_s]
+    if short and claim.holds is not None:
+        lengths = ", ".join(f"{r['file']}: {r['duration_s']:g} s" for r in short)
+        claim.evidence = (
+            f"runs shorter than the {min_duration_s:g} s the claim is checked at ({lengths}); "
+            f"their reading, not a verdict: {claim.verdict}. " + claim.evidence
+        )
+        claim.too_short, claim.holds = True, None
+    return claim
+
+
+def evaluate(results_dir: str | Path, min_duration_s: float = MIN_DURATION_S) -> list[Claim]:
+    """Every claim from the sweep files in ``results_dir`` (missing file: not evaluated; runs
+    shorter than ``min_duration_s``: not checked at this length), each with the run length and
+    grid of the files it was read from."""
     from hafc_jax.io import Results
 
     d = Path(results_dir)
@@ -327,18 +367,37 @@ def evaluate(results_dir: str | Path) -> list[Claim]:
             out.append(Claim(cid, TEXT[cid], None, f"{path.name} not found"))
             continue
         with Results(path) as res:
+            runs = [run_of(res)]
             if cid == "C5" and (d / FILES["c5_linear"]).is_file():
                 with Results(d / FILES["c5_linear"]) as lin:
-                    out.append(fn(res, lin))
+                    runs.append(run_of(lin))
+                    claim = fn(res, lin)
             else:
-                out.append(fn(res))
+                claim = fn(res)
+        out.append(_gate(claim, runs, min_duration_s))
     return out
 
 
+def _run_text(c: Claim) -> str:
+    if not c.runs:
+        return ""
+    parts = []
+    for r in c.runs:
+        n = int(np.prod([len(v) for v in r["grid"].values()])) if r["grid"] else 0
+        dur = f"{r['duration_s']:g} s" if r["duration_s"] is not None else "? s"
+        dt = f", dt {r['dt']:g} s" if r["dt"] is not None else ""
+        parts.append(f"{r['file']}: {dur}{dt}, {n} combinations")
+        parts[-1] += " (" + ", ".join(f"{a} {len(v)}" for a, v in r["grid"].items()) + ")"
+    return "; ".join(parts)
+
+
 def to_markdown(claims: list[Claim]) -> str:
-    lines = ["| claim | statement | verdict | evidence |", "|---|---|---|---|"]
+    lines = [
+        "| claim | statement | verdict | from | evidence |",
+        "|---|---|---|---|---|",
+    ]
     for c in claims:
-        lines.append(f"| {c.id} | {c.statement} | {c.verdict} | {c.evidence} |")
+        lines.append(f"| {c.id} | {c.statement} | {c.verdict} | {_run_text(c)} | {c.evidence} |")
     return "\n".join(lines) + "\n"
 
 

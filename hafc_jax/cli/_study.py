@@ -1,0 +1,106 @@
+"""``hafc study prediction|claims``: the studies behind the README's numbers, as commands.
+
+- ``hafc study prediction [--plant linear|gtm] [--gains study|gtm] [--quick] [--out DIR]``:
+  the prediction-vs-simulation study (``hafc_jax.studies.prediction``; docs/analysis.md): the
+  predicted delay margin and adaptive-pair frequency against a batched bisection of the
+  destabilising delay and the simulated signal. Writes ``DIR/analysis_prediction*.{json,png}``;
+  the JSON's ``run`` records the run length, step, plant and grid the numbers came from.
+- ``hafc study claims [--results-dir out/paper] [--out DIR]``: the paper's claims C1-C6
+  (``hafc_jax.sweep.claims``) judged from the sweep files ``hafc paper`` wrote, each verdict
+  with the run length and grid it came from; runs shorter than the length the claims are
+  checked at give "not checked at this length".
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "study",
+        help="run a study behind the README's numbers (prediction, claims)",
+        description="The studies behind the README's numbers: prediction (predicted vs "
+        "simulated delay margins and frequencies) and claims (the paper's C1-C6 from the "
+        "sweep files of `hafc paper`).",
+    )
+    sub = p.add_subparsers(dest="study", metavar="STUDY")
+    pr = sub.add_parser(
+        "prediction",
+        help="predicted vs simulated delay margin and frequency (docs/analysis.md)",
+        description="Prediction against simulation (hafc_jax.studies.prediction): about 2 "
+        "min on 2 cores for the linear plant, longer on the GTM (--quick: fewer points).",
+    )
+    pr.add_argument("--plant", choices=("linear", "gtm"), default="linear",
+                    help="linear (default) or gtm: the nonlinear GTM study")  # fmt: skip
+    pr.add_argument("--gains", choices=("study", "gtm"), default="study",
+                    help="linear plant: k_p = k_i = 3 (study, default) or the GTM study's "
+                    "k_p = 12, k_i = 36 (gtm)")  # fmt: skip
+    pr.add_argument("--quick", action="store_true", help="fewer Gammas and iterations")
+    pr.add_argument("--iterations", type=int, default=None, help="bisection iterations (gtm)")
+    pr.add_argument("--out", default="docs/figures", help="output folder (docs/figures)")
+    pr.set_defaults(func=run_prediction)
+    cl = sub.add_parser(
+        "claims",
+        help="the paper's claims C1-C6 from hafc paper's sweep files",
+        description="Judge the paper's claims C1-C6 (thresholds in hafc_jax/sweep/claims.py) "
+        "from the sweep files in --results-dir; writes claims.md and claims.json to --out.",
+    )
+    cl.add_argument("--results-dir", default="out/paper", help="sweep files (out/paper)")
+    cl.add_argument("--out", default=None, help="where claims.md/.json go (default: print only)")
+    cl.add_argument(
+        "--min-duration",
+        type=float,
+        default=None,
+        help="shortest run length (s) a verdict is given for (default: the claims' own, "
+        "claims.MIN_DURATION_S)",
+    )
+    cl.set_defaults(func=run_claims)
+    p.set_defaults(func=lambda args: _usage(p))
+
+
+def _usage(p) -> int:
+    from hafc_jax.cli.main import UserError
+
+    raise UserError("name a study: prediction or claims (hafc study --help)")
+
+
+def run_prediction(args) -> int:
+    from hafc_jax.cli.main import UserError
+    from hafc_jax.plotting import OutputPathError, check_output_dir
+
+    try:
+        check_output_dir(args.out)
+    except OutputPathError as exc:
+        raise UserError(f"--out: {exc}") from None
+    from hafc_jax.studies import prediction
+
+    argv = ["--plant", args.plant, "--gains", args.gains, "--out", args.out]
+    if args.quick:
+        argv.append("--quick")
+    if args.iterations is not None:
+        argv += ["--iterations", str(args.iterations)]
+    prediction.main(argv)
+    return 0
+
+
+def run_claims(args) -> int:
+    from hafc_jax.cli.main import UserError
+    from hafc_jax.io import ResultsFileError
+    from hafc_jax.sweep import claims
+
+    d = Path(args.results_dir)
+    if not d.is_dir():
+        raise UserError(f"--results-dir {d} is not a directory (run `hafc paper` first)")
+    minimum = claims.MIN_DURATION_S if args.min_duration is None else args.min_duration
+    try:
+        table = claims.evaluate(d, min_duration_s=minimum)
+    except ResultsFileError as exc:
+        raise UserError(str(exc)) from None
+    for c in table:
+        print(f"{c.id}: {c.verdict}  [{claims._run_text(c) or 'no file'}]")
+    if args.out:
+        md, js = claims.write(table, args.out)
+        print(md)
+        print(js)
+    return 0
