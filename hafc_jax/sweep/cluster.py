@@ -59,6 +59,8 @@ INSTALL_HINT = (
 BLOCKS_PER_WORKER = 4
 MAX_BLOCK_CHUNKS = 64
 PROGRESS_TOPIC = "hafc-progress"
+# JAX's monitoring event for an XLA compilation (jax._src.dispatch.BACKEND_COMPILE_EVENT)
+BACKEND_COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
 
 
 class ClusterError(SpecError):
@@ -154,7 +156,6 @@ def _worker_setup(job: Job) -> None:
 
         enable_compilation_cache()
     if not _WORKER["listening"]:
-        from jax._src.dispatch import BACKEND_COMPILE_EVENT
 
         def count(event, duration_secs, **kw):
             if event == BACKEND_COMPILE_EVENT:
