@@ -156,20 +156,25 @@ def condition_numbers(structure: Structure, eas_kt, altitude_ft, damage_case) ->
     kind = "synthetic" if synthetic else "gtm"
     keys = [_key(kind, *row) for row in zip(e, a, k, strict=True)]
     missing = list(dict.fromkeys(key for key in keys if key not in _CACHE))
-    if missing and synthetic:
+    if missing:  # host side: not inside a jit trace (the runner's shape probe avoids it)
+        _solve(missing, synthetic)
+    rows = [_CACHE[key] for key in keys]
+    return jax.tree_util.tree_map(lambda *xs: np.stack(xs), *rows)
+
+
+def _solve(missing: list[tuple], synthetic: bool) -> None:
+    if synthetic:
         for key in missing:
             _CACHE[key] = jax.tree_util.tree_map(np.asarray, _synthetic())
     elif len(missing) == 1:
         _CACHE[missing[0]] = jax.tree_util.tree_map(np.asarray, _one_condition(*missing[0][1:]))
-    elif missing:
+    else:
         n = _bucket(len(missing))
         pad = missing + [missing[-1]] * (n - len(missing))
         cols = list(zip(*(m[1:] for m in pad), strict=True))
         out = _many_conditions(*(np.asarray(c) for c in cols))
         for i, key in enumerate(missing):
             _CACHE[key] = jax.tree_util.tree_map(lambda x, i=i: x[i], out)
-    rows = [_CACHE[key] for key in keys]
-    return jax.tree_util.tree_map(lambda *xs: np.stack(xs), *rows)
 
 
 def _where(c, a, b):

@@ -232,8 +232,14 @@ def plan_file(
     # jax.ensure_compile_time_eval() would make this safe for any function, at ~6x the
     # tracing time on the closed loop).
     # The flight condition (eas_kt, altitude_ft, damage_case) decides the trim on the host:
-    # it stays concrete in the probe, everything else is traced for its shape.
-    fixed = {k: v for k, v in _fields(one).items() if k in CONDITION_FIELDS}
+    # the probe takes the base config's (trimmed by prepare(); shapes do not depend on it),
+    # concrete, and everything else traced for its shape.
+    base = _fields(base_params)
+    fixed = {
+        k: np.full(np.shape(v), np.asarray(base[k]), np.asarray(v).dtype)
+        for k, v in _fields(one).items()
+        if k in CONDITION_FIELDS and k in base
+    }
 
     def probe(p):
         return simulate_batch(config, p._replace(**fixed) if fixed else p)
