@@ -139,16 +139,20 @@ def test_damage_case_by_gamma_sweep_on_the_gtm_each_run_in_its_own_trim(gtm_cfg)
 
 
 def test_batched_condition_numbers_equal_single_trims():
+    # 64 new conditions: one trim_batch/linearize_batch call of N = 64 (the size the aircraft's
+    # own batch test compiles, so the suite compiles it once); every 8th row against the
+    # single trim and linearisation
     s = structure(make_config(GTM))
-    eas = np.array([82.0, 95.0, 101.0, 117.0, 125.0, 133.0, 139.0, 104.0])
-    alt = np.array([0.0, 500.0, 1500.0, 2500.0, 3300.0, 4100.0, 4900.0, 250.0])
-    case = np.array([0, 1, 2, 3, 4, 5, 6, 4])
-    cn = condition_numbers(s, eas, alt, case)  # none seen before: one batched call
+    rng = np.random.default_rng(7)
+    eas = np.round(rng.uniform(82.0, 138.0, 64), 3)
+    alt = np.round(rng.uniform(0.0, 4900.0, 64), 1)
+    case = np.arange(64) % 7
+    cn = condition_numbers(s, eas, alt, case)
+    assert np.all(cn.converged)
     gtm = aircraft.load_gtm()
-    for i in range(len(eas)):
+    for i in range(0, 64, 8):
         trd = aircraft.trim(gtm, eas[i], alt[i], int(case[i]))
         lind = aircraft.linearize(gtm, trd)
-        assert bool(cn.converged[i])
         np.testing.assert_allclose(cn.damaged.surfaces[i], trd.controls.surfaces, atol=1e-10)
         np.testing.assert_allclose(cn.damaged.alpha[i], trd.alpha, atol=1e-10)
         np.testing.assert_allclose(cn.damaged.throttle_pct[i], trd.controls.throttle_pct, atol=1e-8)
