@@ -56,11 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
-    import hafc_jax
-    from hafc_jax.cache import enable_compilation_cache
-
-    hafc_jax.enable_x64()  # the entry point sets the precision; importing the package does not
-    enable_compilation_cache()  # XLA's compilations persist (HAFC_JAX_CACHE=0: off)
+    _jax_defaults()
     try:
         code = int(args.func(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not at exit
@@ -82,6 +78,29 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"hafc {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _jax_defaults() -> None:
+    """Float64 and the persistent compilation cache for whatever command runs JAX. The entry
+    point sets them; importing the package does not. Through JAX's environment variables when
+    JAX is not imported yet (so ``hafc inspect`` and ``--help`` never start JAX)."""
+    import hafc_jax
+    from hafc_jax.cache import cache_dir, cache_enabled, enable_compilation_cache
+
+    if "jax" in sys.modules:  # imported already (an in-process caller): set it directly
+        hafc_jax.enable_x64()
+        enable_compilation_cache()
+        return
+    if not hafc_jax.float32_requested():
+        os.environ.setdefault("JAX_ENABLE_X64", "1")
+    if cache_enabled():  # XLA's compilations persist (HAFC_JAX_CACHE=0: off)
+        path = cache_dir() / "jax"
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError:  # an unwritable cache folder costs the cache, nothing else
+            return
+        os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(path))
+        os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1.0")
 
 
 def _silence_stdout() -> None:
