@@ -55,7 +55,10 @@ def _ticks(values, limit: int = 12):
         return list(range(len(v)))
     with np.errstate(divide="ignore"):
         e = np.log10(np.abs(v))
-    decades = [i for i in range(len(v)) if v[i] == 0 or abs(e[i] - round(e[i])) < 1e-9]
+    decades = []
+    for i in range(len(v)):  # 0 and exact decades, none next to the previous label
+        if (v[i] == 0 or abs(e[i] - round(e[i])) < 1e-9) and (not decades or i - decades[-1] > 1):
+            decades.append(i)
     if 3 <= len(decades) <= limit:
         return decades
     step = -(-len(v) // limit)
