@@ -96,3 +96,30 @@ def test_mode_choice():
     assert choose_mode(12) == "reverse"
     assert choose_mode(6, 6) == "forward"
     assert choose_mode(2, mode="reverse") == "reverse"
+
+
+def test_divergence_is_visible_and_the_same_in_simulate_and_the_gradient(law_batch):
+    """Past the divergence edge the objective rises the earlier the run fails (the frozen ISE
+    alone falls), and the batched gradient function reports simulate's value for the same
+    diverged run (same batch size as the law's fixture: no new compile)."""
+    law, cfg, point, coords, quantities, _ = law_batch
+    if law != "direct":
+        pytest.skip("the direct law's compiled functions are enough")
+    gammas = np.array([1e5, 1e6, 1e7, 1e8, 1e9])
+    res = evaluate(cfg, {"gamma": gammas, "mu": np.full(5, 0.05)}, coords=coords,
+                   quantities=quantities)  # fmt: skip
+    st = np.asarray(res.metrics.status)
+    tf = np.asarray(res.metrics.failure_time_s)
+    j = np.asarray(res.values[:, 0])
+    assert np.all(st[1:] != 0)  # 1e6 and above leave their bounds within 1.5 s
+    assert np.all(np.diff(tf[1:]) <= 0)  # the larger Gamma, the earlier
+    assert np.all(np.diff(j[1:]) >= 0) and j[-1] > j[1]  # ... and the larger the objective
+    ise = np.asarray(res.metrics.ise[:, 1])
+    assert ise[-1] < ise[1]  # whereas the frozen ISE alone would prefer divergence
+    for k in (1, 4):
+        traj = simulate(cfg, default_params(cfg, gamma=float(gammas[k]), mu=0.05))
+        jk = float(objective_value(Objective(), traj.metrics, cfg.duration_s))
+        assert jk == pytest.approx(float(j[k]), rel=1e-9), (gammas[k], jk, j[k])
+    # the objective's gradient stays finite for diverged runs (the barrier's); the predicted
+    # margin of a frozen run has no meaning and may have none (the tuner does not use it)
+    assert np.all(np.isfinite(np.asarray(res.jacobian[:, 0])))

@@ -10,11 +10,14 @@
 
     [tune]
     optimizer = "adam"              # any optax optimiser by name (adam, sgd, adamw, lion, ...)
-    learning_rate = 0.2             # in the coordinates (ln p for log parameters)
+    learning_rate = 0.05            # a fraction of the box (in the coordinates) per step
     schedule = "cosine"             # or "constant": cosine decay to final_fraction * rate
     final_fraction = 0.1
     clip = 0.0                      # > 0: optax.clip_by_global_norm(clip) before the optimiser
     steps = 30
+    patience = 0                    # > 0: stop when the best feasible J has not improved by
+                                    # more than tol (relative) for this many iterations
+    tol = 1e-3
     starts = 2                      # random starts in the box (seed), or give `start` lists
     seed = 0
     method = "augmented_lagrangian" # or "penalty" (quadratic, no multipliers)
@@ -74,11 +77,13 @@ class ParamSpec(_Frozen):
 
 class TuneTable(_Frozen):
     optimizer: str = "adam"
-    learning_rate: float = 0.2
+    learning_rate: float = 0.05
     schedule: Literal["cosine", "constant"] = "cosine"
     final_fraction: float = 0.1
     clip: float = 0.0
     steps: int = 30
+    patience: int = 0
+    tol: float = 1e-3
     starts: int = 2
     seed: int = 0
     method: Literal["augmented_lagrangian", "penalty"] = "augmented_lagrangian"

@@ -11,7 +11,9 @@ every start, the objective J and the constrained quantities with their Jacobians
   every ``multiplier_every`` steps ``l_j <- max(0, l_j + rho g_j)`` per start. At a constrained
   optimum the multiplier converges and the constraint holds with equality, without rho -> inf.
 - ``penalty``: the same with ``l_j = 0`` (a quadratic penalty; slightly infeasible optima).
-- bounds by projection: after every update x is clipped to the box.
+- the optimiser works on box-normalised coordinates ``u = (x - lo)/(hi - lo)`` in [0, 1]
+  (``learning_rate`` is a fraction of the box per step, the same for every parameter);
+  bounds by projection: after every update x is clipped to the box.
 - a diverged iterate (status != 0; its objective carries the divergence penalty, its
   gradient the barrier, and the predicted margin of a frozen run means little): the optimiser
   step is not taken; the start retreats half-way to its last ok iterate (to the lower corner
@@ -119,12 +121,14 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
     fn = gradient_function(s, spec.names, spec.coords, qs, spec.objective(), t.mode, True)
     run, tables, vectors, cn = _run_batch(spec, cfg, n_starts)
     opt = _optimizer(spec)
-    state = opt.init(jnp.asarray(x))
+    width = hi - lo  # the optimiser works on u = (x - lo) / width in [0, 1]^n
+    state = opt.init(jnp.asarray((x - lo) / width))
     n_con = len(t.constraints)
     lam = np.zeros((n_starts, n_con))
     rho = t.penalty
     last_ok = np.broadcast_to(lo, x.shape).copy()
     rows = []
+    best_so_far, since = np.inf, 0
     t0 = time.perf_counter()
     bar = tqdm(range(t.steps + 1), desc=f"tune {spec.name}", unit="it", disable=not progress)
     for it in bar:
@@ -157,11 +161,16 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
             store.append(row)
         best_j = np.min(np.where(feasible, J, np.inf))
         bar.set_postfix(best=f"{best_j:.4g}", feasible=int(feasible.sum()))
-        if it == t.steps:
+        if best_j < best_so_far * (1.0 - t.tol):
+            best_so_far, since = best_j, 0
+        elif np.isfinite(best_so_far):  # counted once there is a feasible point
+            since += 1
+        if it == t.steps or (t.patience and since >= t.patience):
             break
         last_ok = np.where(ok[:, None], x, last_ok)
-        updates, new_state = opt.update(jnp.asarray(grad), state, jnp.asarray(x))
-        x_new = np.asarray(x + np.asarray(updates))
+        u = (x - lo) / width
+        updates, new_state = opt.update(jnp.asarray(grad * width), state, jnp.asarray(u))
+        x_new = lo + width * (u + np.asarray(updates))
         x_new = np.where(ok[:, None], x_new, 0.5 * (x + last_ok))
         x = np.clip(x_new, lo, hi)
         state = _keep_rows(ok, new_state, state, n_starts)

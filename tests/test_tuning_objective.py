@@ -1,0 +1,116 @@
+"""The divergence-aware objective (no simulation), the tune spec, the tuner on the linear plant
+(HDF5 stream, bounds, multipliers, plot) and `hafc grad --json`."""
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from hafc_jax.tuning import Objective, objective_value
+from hafc_jax.tuning.spec import TuneSpecError, parse_tune_spec
+
+
+def _metrics(status, tf, ise_q=1e-3, barrier=0.0):
+    return SimpleNamespace(
+        ise=np.array([0.0, ise_q, 0.0]), status=np.int32(status), failure_time_s=tf,
+        bound_barrier=barrier, elevator_energy=0.0, hf_fraction=0.0,
+    )  # fmt: skip
+
+
+def test_objective_is_monotone_in_how_early_and_how_far_a_run_fails():
+    o = Objective()
+    ok = float(objective_value(o, _metrics(0, np.inf), 10.0))
+    assert ok == pytest.approx(1e-3)
+    late = float(objective_value(o, _metrics(1, 8.0, ise_q=1e-3), 10.0))
+    early = float(objective_value(o, _metrics(1, 2.0, ise_q=1e-4), 10.0))
+    assert late == pytest.approx(1e-3 + 0.2)  # the remaining horizon times the penalty
+    assert early == pytest.approx(1e-4 + 0.8)
+    assert ok < late < early  # a smaller frozen ISE does not make an earlier failure better
+    pressed = float(objective_value(o, _metrics(1, 2.0, ise_q=1e-4, barrier=0.3), 10.0))
+    assert pressed == pytest.approx(early + 0.3)
+    nonfinite = float(objective_value(o, _metrics(2, 2.0, ise_q=1e-4), 10.0))
+    assert nonfinite == pytest.approx(early)
+    trim_failed = float(objective_value(o, _metrics(3, np.inf, ise_q=0.0), 10.0))
+    assert trim_failed == 0.0  # not a divergence: the tuner never sees one (fixed condition)
+
+
+LINEAR_SPEC = """
+name = "t_linear"
+base = "{base}"
+[overrides]
+duration_s = 1.5
+doublet_start_s = 0.2
+doublet_half_period_s = 0.5
+pe_window_s = [0.2, 1.5]
+[tune]
+steps = 3
+learning_rate = 0.1
+check_iterations = 0
+[tune.parameters]
+gamma = {{bounds = [10.0, 1e4], coords = "log", start = [100.0, 5000.0]}}
+mu = {{bounds = [0.0, 0.05], coords = "linear", start = [0.0, 0.05]}}
+[tune.constraints]
+min_delay_margin_s = 0.05
+"""
+
+
+@pytest.fixture(scope="module")
+def linear_spec_path(tmp_path_factory):
+    from pathlib import Path
+
+    base = Path(__file__).resolve().parents[1] / "configs" / "linear_damaged_wing.toml"
+    p = tmp_path_factory.mktemp("tune") / "t.toml"
+    p.write_text(LINEAR_SPEC.format(base=base))
+    return p
+
+
+def test_spec_errors():
+    good = LINEAR_SPEC.format(base="configs/linear_damaged_wing.toml")
+    assert parse_tune_spec(good).names == ("gamma", "mu")
+    for bad, msg in (
+        (good.replace('coords = "log", start', 'coords = "log", start').replace("[10.0", "[0.0"),
+         "log coordinates"),
+        (good.replace("min_delay_margin_s", "min_margin"), "unknown constraint"),
+        (good.replace("steps = 3", 'optimizer = "nope"'), "optax"),
+        (good.replace("gamma = {", "gamma_x = {"), "unknown run parameter"),
+        (good.replace("[100.0, 5000.0]", "[100.0, 5e5]"), "outside the bounds"),
+    ):  # fmt: skip
+        with pytest.raises(TuneSpecError, match=msg):
+            parse_tune_spec(bad)
+
+
+def test_tuner_streams_iterates_respects_bounds_and_plots(linear_spec_path, tmp_path):
+    from hafc_jax.cli.main import main
+    from hafc_jax.io.tune_store import read_tune
+
+    out = tmp_path / "t.h5"
+    assert main(["tune", str(linear_spec_path), "-o", str(out), "--no-progress"]) == 0
+    d = read_tune(out)
+    it = d["iterates"]
+    assert it["x"].shape == (4, 2, 2) and it["objective"].shape == (4, 2)
+    p = it["params"]
+    assert np.all((p[..., 0] >= 10.0 - 1e-9) & (p[..., 0] <= 1e4 + 1e-9))
+    assert np.all((p[..., 1] >= 0.0) & (p[..., 1] <= 0.05))
+    assert np.all(it["multipliers"] >= 0)
+    # the violation is the normalised constraint of the stored quantity
+    dm = it["quantities"][..., d["quantities"].index("delay_margin_s")]
+    np.testing.assert_allclose(it["violation"][..., 0], 1.0 - dm / 0.05, rtol=1e-12)
+    feas = (it["status"] == 0) & (it["violation"][..., 0] <= 0)
+    np.testing.assert_array_equal(it["feasible"].astype(bool), feas)
+    best = d["best"]
+    J = np.where(feas, it["objective"], np.inf)
+    assert best["objective"] == pytest.approx(float(J.min()))
+    png = tmp_path / "t.png"
+    assert main(["plot", str(out), "-o", str(png)]) == 0 and png.stat().st_size > 10_000
+
+
+def test_hafc_grad_json(linear_spec_path, capsys):
+    from hafc_jax.cli.main import main
+
+    assert main(["grad", str(linear_spec_path), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["mode"] == "forward" and len(res["points"]) == 2
+    pt = res["points"][0]
+    assert set(pt["gradient"]) == {"objective", "delay_margin_s"}
+    assert set(pt["gradient"]["objective"]) == {"d/dln gamma", "d/dmu"}
