@@ -207,7 +207,7 @@ def _metric_values(res, metric: str) -> tuple[np.ndarray, str]:
         close = difflib.get_close_matches(name, list(res.metric_names) + list(fields), n=1)
         did = f" (did you mean '{close[0]}'?)" if close else ""
         raise FigureError(
-            f"'{name}' is neither a metric nor an analysis variable of {res.path.name}{did}"
+            f"no metric '{name}' in {res.path.name}, nor an analysis variable{did}"
             f"{hint}; metrics: {', '.join(res.metric_names)}"
             + (f"; analysis: {', '.join(sorted(fields))}" if fields else "")
         )
