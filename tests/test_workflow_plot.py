@@ -172,3 +172,42 @@ def test_main_job_pipeline_and_its_best(analysed, capsys):
     assert summary["run"]["duration_s"] == 1.5 and summary["run"]["grid"]["mu"] == [0, 0.1, 1]
     assert f"Gamma = {gam[c]:g}, mu = {mu[c]:g} (combination {c})" in text
     assert "delay margin >= 200 ms" in text
+
+
+def test_bode_and_nyquist_mark_the_stored_margins(analysed, capsys):
+    from hafc_jax.io import Results
+    from hafc_jax.plotting.loops import frequency_response
+    from hafc_jax.plotting.sweep_figures import figure
+
+    d, out = analysed
+    sel = ["gamma=1000,mu=0.5,eta=0"]
+    with h5py.File(out, "r") as f:
+        g, mu, eta = f["param_gamma"][...], f["param_mu"][...], f["param_eta"][...]
+        c = int(np.flatnonzero((g == 1000) & (mu == 0.5) & (eta == 0))[0])
+        a = f["analysis"]
+        wc = a["plant_gain_crossover_freq"][c, 1]
+        pm = a["plant_phase_margin_deg"][c, 1]
+        kp, ki, gg, cc = (a[k][c, 1] for k in ("kp", "ki", "g", "c"))
+    # the plant-input loop in closed form (docs/analysis.md) with P of (16) from scipy
+    import scipy.linalg
+
+    P = scipy.linalg.solve_continuous_lyapunov(np.array([[0.0, ki], [-1.0, kp]]), np.eye(2))
+    num = np.polyadd(np.polymul([kp, ki], [1.0, cc]), [gg * P[1, 1], gg * P[0, 1]])
+    den = [1.0, cc, 0.0, 0.0]
+    assert abs(frequency_response(num, den, [wc])[0]) == pytest.approx(1.0, rel=1e-9)
+    with Results(out) as res:
+        fig = figure(res, "bode", select_text=sel)
+        assert f"PM {pm:.1f} deg" in fig.axes[0].get_title()
+        marks = [ln.get_xdata() for ln in fig.axes[0].lines if len(ln.get_xdata()) == 2]
+        assert any(np.allclose(x, [wc, wc]) for x in marks)
+        fig = figure(res, "nyquist", select_text=sel)
+        dot = [ln for ln in fig.axes[0].lines if ln.get_label().startswith("|L| = 1")][0]
+        L = frequency_response(num, den, [wc])[0]
+        np.testing.assert_allclose([dot.get_xdata()[0], dot.get_ydata()[0]], [L.real, L.imag])
+    assert main(["plot", str(out), "--kind", "bode", "--select", sel[0]]) == 0
+    text = capsys.readouterr().out
+    assert f"bode: combination {c} " in text and text.strip().endswith(
+        "plant_input_gamma-1000-mu-0.5-eta-0.png"
+    )
+    assert main(["plot", str(out), "--kind", "nyquist", "--select", "mu=0.5"]) == 2
+    assert "several combinations" in capsys.readouterr().err

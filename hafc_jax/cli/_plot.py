@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-KINDS = ("time", "weights", "metric", "heatmap", "rootlocus")
+KINDS = ("time", "weights", "metric", "heatmap", "rootlocus", "bode", "nyquist")
 
 
 def add_parser(subparsers) -> None:
@@ -35,6 +35,12 @@ def add_parser(subparsers) -> None:
     p.add_argument("--y", default="", help="grid axis along y (heatmap)")
     p.add_argument("--title", default="", help="figure title")
     p.add_argument(
+        "--loop",
+        default="plant_input",
+        help="bode, nyquist: the analysis loop, plant_input (where a delay acts; default) or "
+        "learning_rate (the paper's H); --component picks the axis (default q)",
+    )
+    p.add_argument(
         "-o",
         "--output",
         help="output figure, any matplotlib format by its extension (default: a PNG next to "
@@ -58,7 +64,13 @@ def run(args) -> int:
     out = Path(
         args.output
         or default_output(
-            args.results, args.kind, metric=args.metric, x=args.x, y=args.y, select=args.select
+            args.results,
+            args.kind,
+            metric=args.metric,
+            x=args.x,
+            y=args.y,
+            select=args.select,
+            loop=args.loop,
         )
     )
 
@@ -90,6 +102,7 @@ def run(args) -> int:
                     x=args.x,
                     y=args.y,
                     title=args.title,
+                    loop=args.loop,
                 )
             except FigureError as exc:
                 raise UserError(str(exc)) from None

@@ -383,13 +383,15 @@ def heatmap_figure(
 
 
 def default_output(
-    results, kind: str, *, metric: str = "", x: str = "", y: str = "", select=()
+    results, kind: str, *, metric: str = "", x: str = "", y: str = "", select=(), loop: str = ""
 ) -> str:
     """The figure's own file name beside the results file, e.g.
     ``mu.heatmap_ise-q_gamma_mu.png``: another figure of the same file does not overwrite it."""
     from pathlib import Path
 
     parts = [kind]
+    if kind in ("bode", "nyquist"):
+        parts.append(loop)
     if kind in ("metric", "heatmap"):
         parts.append(metric.replace(":", "-"))
     parts += [a for a in (x, y) if a]
@@ -398,6 +400,48 @@ def default_output(
         parts.append("".join(ch if ch.isalnum() or ch in ".-" else "-" for ch in sel))
     stem = "_".join(p for p in parts if p)
     return str(Path(results).with_suffix(f".{stem}.png"))
+
+
+LOOP_PREFIX = {"plant_input": "plant", "learning_rate": "lr"}
+
+
+def loop_figure(res, combos, kind: str, *, loop: str = "plant_input", component: str = "q",
+                title: str = ""):  # fmt: skip
+    """Bode or Nyquist plot of one analysis loop (``plant_input``: where a delay acts, or
+    ``learning_rate``: the paper's H) of the one selected combination, for rate axis
+    ``component``, with the margins ``hafc analyze`` stored marked."""
+    from ..export import loop_polynomials
+    from .loops import bode, nyquist
+
+    if loop not in LOOP_PREFIX:
+        raise FigureError(f"--loop must be one of {', '.join(LOOP_PREFIX)}, got {loop!r}")
+    if len(combos) != 1:
+        raise _several(res, combos, [], f"combinations ({len(combos)}; a {kind} plot draws one)")
+    fields, _ = _analysis_fields(res)
+    if not fields:
+        raise FigureError(f"{res.path.name} has no analysis; run `hafc analyze {res.path}`")
+    if component not in RATE_LABELS:
+        raise FigureError(f"--component must be one of p, q, r, got {component!r}")
+    c, i = int(combos[0]), RATE_LABELS.index(component)
+    keys = ("kp", "ki", "g", "c", "gamma", "mu", "lam", "r", "alpha0", "alpha1", "gamma_pe")
+    v = {k: float(fields[k][c, i]) for k in keys}
+    if not np.isfinite(v["g"]):
+        raise FigureError(f"combination {c} was not analysed")
+    from ..io.analysis_store import read_analysis
+
+    law = str(read_analysis(res.path)[1].get("law", "direct"))
+    learn = {k: v[k] for k in ("gamma", "mu", "lam", "r", "alpha0", "alpha1", "gamma_pe")}
+    num, den = loop_polynomials(v["kp"], v["ki"], g=v["g"], c=v["c"], law=law, **learn)[loop]
+    pre = LOOP_PREFIX[loop]
+    margins = {k: float(fields[f"{pre}_{k}"][c, i]) for k in (
+        "gain_margin", "phase_margin_deg", "delay_margin_s", "gain_crossover_freq",
+        "phase_crossover_freq")}  # fmt: skip
+    where = ", ".join(f"{a} = {float(res.param(a)[c]):g}" for a in res.axis_names)
+    name = "loop at the plant input" if loop == "plant_input" else "learning-rate loop H"
+    title = title or f"{name}, {component} axis, {law} law, combination {c} ({where})"
+    fig = (bode if kind == "bode" else nyquist)(num, den, margins, title=title)
+    fig.hafc_note = f"{kind}: combination {c} ({where}), {component} axis, {loop} loop"
+    return fig
 
 
 def figure(
@@ -411,9 +455,12 @@ def figure(
     x: str = "",
     y: str = "",
     title: str = "",
+    loop: str = "plant_input",
 ):
-    """Dispatch on ``kind`` (time | weights | metric | heatmap | rootlocus)."""
+    """Dispatch on ``kind`` (time | weights | metric | heatmap | rootlocus | bode | nyquist)."""
     combos = select(res, parse_select(select_text))
+    if kind in ("bode", "nyquist"):
+        return loop_figure(res, combos, kind, loop=loop, component=component, title=title)
     if kind == "time":
         return time_figure(res, combos, component=component, title=title)
     if kind == "weights":
