@@ -42,10 +42,9 @@ direct = true
 indirect = "none"
 [tune]
 steps = {steps}
-learning_rate = 0.05
-penalty = 30.0
-multiplier_every = 1
-patience = 6
+learning_rate = 0.06
+penalty = 10.0
+multiplier_every = 3
 check_iterations = 6
 [tune.parameters]
 gamma = {{bounds = [10.0, 3e4], coords = "log", start = [30.0, 1e4]}}
@@ -60,10 +59,9 @@ direct = true
 indirect = "rls"
 [tune]
 steps = {steps}
-learning_rate = 0.05
-penalty = 30.0
-multiplier_every = 1
-patience = 6
+learning_rate = 0.06
+penalty = 10.0
+multiplier_every = 3
 check_iterations = 6
 [tune.parameters]
 gamma = {{bounds = [10.0, 3e4], coords = "log", start = [30.0, 1e4]}}
@@ -212,6 +210,7 @@ def main(argv=None):
     ap.add_argument("--grid", type=int, default=32)
     ap.add_argument("--dm", type=float, default=0.05, help="min predicted delay margin, s")
     ap.add_argument("--cases", default="direct,hybrid")
+    ap.add_argument("--skip-horizon", action="store_true", help="no 10 s / 20 s Gamma scan")
     ap.add_argument("--out", default=str(ROOT / "docs" / "figures" / "tuning_study.json"))
     args = ap.parse_args(argv)
     T, steps, n = (5.0, 5, 8) if args.quick else (args.horizon, args.steps, args.grid)
@@ -223,7 +222,7 @@ def main(argv=None):
                          indent=1, default=float))  # fmt: skip
         print(json.dumps({"tuner_best": r["tuner"]["best"], "check": r["tuner"]["check"]},
                          default=float))  # fmt: skip
-    if not args.quick:
+    if not (args.quick or args.skip_horizon):
         res["horizon"] = horizon_scan()
         print(json.dumps({k: {kk: v[kk] for kk in ("best_gamma", "best_objective",
                                                   "first_diverged_gamma")}
