@@ -205,14 +205,28 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
         write_analysis(path, rows, out, field_attrs(field_origins(result)), attrs)
     except ResultsFileError as exc:
         raise UserError(str(exc)) from None
-    n_unstable = int(np.sum(np.any(out["eig_real"] >= 0, axis=(-1, -2))))
-    return {"law": law, "n": int(rows.size), "n_unstable": n_unstable}
+    return {"law": law, "n": int(rows.size), **stability_counts(out["eig_real"], out["eig_imag"])}
+
+
+def stability_counts(eig_real, eig_imag) -> dict[str, int]:
+    """Runs (rows of ``(N, 3, n)`` eigenvalues) with an eigenvalue in the open right half-plane,
+    and the others with one on the imaginary axis. A learning rate of 0 leaves the adaptive
+    state frozen: its eigenvalue sits at s = 0 exactly, marginal, not unstable (that run used
+    to be counted as "in the closed right half-plane")."""
+    import numpy as np
+
+    mag = np.hypot(eig_real, eig_imag)
+    tol = 1e-9 * np.maximum(mag, 1.0)
+    unstable = np.any(eig_real > tol, axis=(-1, -2))
+    marginal = np.any(np.abs(eig_real) <= tol, axis=(-1, -2)) & ~unstable
+    return {"n_unstable": int(np.sum(unstable)), "n_marginal": int(np.sum(marginal))}
 
 
 def run(args) -> int:
     s = analyze_file(args.results, args.gamma_mode)
     print(
         f"{args.results}: analysis/ written for {s['n']} combinations (law {s['law']}); "
-        f"{s['n_unstable']} with an eigenvalue in the closed right half-plane"
+        f"{s['n_unstable']} with an eigenvalue in the open right half-plane, "
+        f"{s['n_marginal']} with one on the imaginary axis (s = 0 where a learning rate is 0)"
     )
     return 0
