@@ -11,6 +11,7 @@ import sys
 import h5py
 import numpy as np
 import pytest
+from workflow_common import TINY_LINEAR_CONFIG
 
 from hafc_jax.cli.main import main
 
@@ -19,18 +20,12 @@ control = pytest.importorskip("control")
 sio = pytest.importorskip("scipy.io")
 pytest.importorskip("hafc_jax.closed_loop")
 
-CONFIG = """
-plant = "linear"
-linear_model = "nasa_synthetic"
-dt = 0.01
-duration_s = 1.0
-save_every = 10
-direct = true
-doublet_start_s = 0.1
-doublet_half_period_s = 0.3
-kp = [2.0, 3.0, 12.0]
+CONFIG = (
+    TINY_LINEAR_CONFIG
+    + """kp = [2.0, 3.0, 12.0]
 ki = [2.5, 3.0, 36.0]
 """
+)
 
 
 @pytest.fixture(scope="module")

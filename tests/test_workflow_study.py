@@ -6,21 +6,13 @@ from __future__ import annotations
 import json
 
 import pytest
+from workflow_common import TINY_LINEAR_CONFIG
 
 from hafc_jax.cli.main import main
 
 pytest.importorskip("hafc_jax.closed_loop")
 
-CONFIG = """
-plant = "linear"
-linear_model = "nasa_synthetic"
-dt = 0.01
-duration_s = 1.0
-save_every = 10
-direct = true
-doublet_start_s = 0.1
-doublet_half_period_s = 0.3
-"""
+CONFIG = TINY_LINEAR_CONFIG
 
 
 @pytest.fixture(scope="module")
