@@ -20,6 +20,8 @@ import pytest
 pytest.importorskip("hafc_jax.closed_loop")
 distributed = pytest.importorskip("distributed")
 
+from test_reliability_sigkill import assert_bitwise_equal  # noqa: E402
+
 from hafc_jax.io import Results, ResultsFileError  # noqa: E402
 from hafc_jax.io.shards import list_shards, read_shard, shard_dir_for  # noqa: E402
 from hafc_jax.sweep import loads_spec, run_sweep  # noqa: E402
@@ -119,27 +121,6 @@ def cluster_sweep(spec, backend, out, client, **kw):
         log=lambda s: None,
         **kw,
     )
-
-
-def numeric_datasets(path: Path) -> dict[str, np.ndarray]:
-    out = {}
-    with h5py.File(path, "r") as f:
-        f.visititems(
-            lambda n, o: (
-                out.__setitem__(n, o[...])
-                if isinstance(o, h5py.Dataset) and o.dtype.kind in "fiub"
-                else None
-            )
-        )
-    return out
-
-
-def assert_bitwise_equal(path: Path, ref: Path) -> None:
-    a, b = numeric_datasets(path), numeric_datasets(ref)
-    assert sorted(a) == sorted(b)
-    for k in b:
-        assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
-        assert a[k].tobytes() == b[k].tobytes(), f"dataset {k} differs"
 
 
 def worker_pids(client) -> set[int]:
