@@ -223,6 +223,7 @@ def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size:
             base = fl.name.removeprefix(HISTORY_PREFIX)
             if base in _UNITS and fl.name.startswith(HISTORY_PREFIX):
                 ds.attrs["units"] = _UNITS[base]
+            _gradient_attrs(ds, fl.name, attrs)
             return ds
 
         for fl in layout.params:
@@ -247,6 +248,26 @@ def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size:
         f.attrs["history_names"] = [fl.name for fl in layout.history] or [""]
         for k, v in attrs.items():
             f.attrs[k] = v
+
+
+# [output] gradients (hafc_jax/sweep/gradients.py): the objective and dJ/dln(p) datasets
+OBJECTIVE_DATASET = "objective"
+GRADIENT_PREFIX = "dobjective_dln_"
+
+
+def _gradient_attrs(ds, name: str, attrs: Mapping[str, object]) -> None:
+    """units/long_name of the objective and gradient datasets (with the ISE's default
+    weights J is in (rad/s)^2 s; the root attribute objective_json gives its terms)."""
+    if "gradients" not in attrs:
+        return
+    if name == OBJECTIVE_DATASET:
+        ds.attrs["units"] = "(rad/s)^2 s"
+        ds.attrs["long_name"] = "objective J (tuning.Objective, root attribute objective_json)"
+    elif name.startswith(GRADIENT_PREFIX):
+        p = name.removeprefix(GRADIENT_PREFIX)
+        ds.attrs["units"] = "(rad/s)^2 s"
+        ds.attrs["long_name"] = f"dJ/dln({p}): derivative of the objective per unit of ln({p})"
+        ds.attrs["parameter"] = p
 
 
 class SweepWriter:

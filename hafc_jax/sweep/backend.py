@@ -34,7 +34,14 @@ def closed_loop_backend(spec: SweepSpec, spec_path: str | Path | None = None):
     except (ValueError, TypeError, KeyError) as exc:
         raise SpecError(f"config {base}: {_one_line(exc)}") from None
     params = default_params(config)
-    return config, params, simulate_batch, base
+    sim = simulate_batch
+    if spec.output.gradients:  # [output] gradients: J and dJ/dln(p) as extra metrics
+        from .gradients import check_gradient_values, with_gradients
+        from .grid import expand
+
+        check_gradient_values(spec, expand(spec), params)
+        sim = with_gradients(spec, simulate_batch)
+    return config, params, sim, base
 
 
 def prepare(config):

@@ -282,9 +282,18 @@ def plan_file(
         "batch_size": int(batch_size),
         "history_stride": int(stride),
         **provenance(),
+        **_gradient_attrs(spec),
         **(extra_attrs or {}),
     }
     return batch_size, layout, attrs
+
+
+def _gradient_attrs(spec: SweepSpec) -> dict[str, str]:
+    if not spec.output.gradients:
+        return {}
+    from .gradients import attrs_of
+
+    return attrs_of(spec)
 
 
 def chunk_rows(grid: Grid, base_params, chunk: np.ndarray, result, stride: int, histories: bool):

@@ -22,6 +22,10 @@ bounds, flight condition, damage case: the axis names are ``RunParams`` field na
     [output]
     histories = true                 # store decimated time histories (false: metrics only)
     history_stride = 1               # keep every n-th saved sample on top of the config's own
+    gradients = ["gamma", "mu"]      # optional: also store the objective J and dJ/dln(p) per
+                                     # combination (hafc_jax/sweep/gradients.py, docs/hdf5.md)
+    objective = {ise_weights = [0.0, 1.0, 0.0]}   # optional: J's terms (tuning.Objective keys,
+                                     # as [tune.objective]; default: the pitch ISE + divergence)
 
     [[figure]]                       # optional: figures `hafc paper` draws from this sweep
     kind = "time"                    # time | weights | metric | heatmap | rootlocus
@@ -80,6 +84,10 @@ class Axis(_Frozen):
 class OutputSpec(_Frozen):
     histories: bool = True
     history_stride: int = 1
+    # run parameters whose dJ/dln(p) the sweep stores (hafc_jax/sweep/gradients.py), and the
+    # objective J's terms (tuning.Objective keyword arguments; {} = its defaults)
+    gradients: tuple[str, ...] = ()
+    objective: dict[str, Any] = {}
 
 
 class FigureSpec(_Frozen):
@@ -130,8 +138,20 @@ class SweepSpec(_Frozen):
             "overrides": self.overrides,
             "axes": [a.model_dump() for a in self.axes],
             "zip": [list(g) for g in self.zip],
-            "output": self.output.model_dump(),
+            "output": _output_identity(self.output),
         }
+
+
+def _output_identity(output: OutputSpec) -> dict[str, Any]:
+    """The output table's part of the identity; the gradient keys only when used, so the
+    files of specs without them keep their hash (and stay resumable)."""
+    d = output.model_dump()
+    for k in ("gradients", "objective"):
+        if not d[k]:
+            del d[k]
+    if "gradients" in d:
+        d["gradients"] = list(d["gradients"])
+    return d
 
 
 def spec_hash(spec: SweepSpec, resolved_config_json: str = "") -> str:
@@ -297,6 +317,13 @@ def parse_spec(data: dict[str, Any], *, where: str = "", source_toml: str = "") 
     output = _validated(OutputSpec, data.get("output", {}), f"{prefix}output")
     if output.history_stride < 1:
         raise SpecError(f"{prefix}output.history_stride must be >= 1")
+    if output.gradients or output.objective:
+        from .gradients import check_gradient_names
+
+        try:
+            check_gradient_names(output.gradients, output.objective)
+        except SpecError as exc:
+            raise SpecError(f"{prefix}{exc}") from None
     figs = tuple(_validated(FigureSpec, f, f"{prefix}figure[{i}]") for i, f in enumerate(figures))
     return SweepSpec(
         name=data["name"],
