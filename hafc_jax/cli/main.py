@@ -81,11 +81,13 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _jax_defaults() -> None:
-    """Float64 and the persistent compilation cache for whatever command runs JAX. The entry
-    point sets them; importing the package does not. Through JAX's environment variables when
-    JAX is not imported yet (so ``hafc inspect`` and ``--help`` never start JAX)."""
+    """Float64, the persistent compilation cache and one host device per core for whatever
+    command runs JAX. The entry point sets them; importing the package does not. Through JAX's
+    environment variables when JAX is not imported yet (so ``hafc inspect`` and ``--help`` never
+    start JAX); an in-process caller that imported JAX keeps its devices."""
     import hafc_jax
     from hafc_jax.cache import cache_dir, cache_enabled, enable_compilation_cache
+    from hafc_jax.host_devices import host_devices_env
 
     if "jax" in sys.modules:  # imported already (an in-process caller): set it directly
         hafc_jax.enable_x64()
@@ -93,6 +95,11 @@ def _jax_defaults() -> None:
         return
     if not hafc_jax.float32_requested():
         os.environ.setdefault("JAX_ENABLE_X64", "1")
+    try:  # the batch is split over them (HAFC_JAX_DEVICES=1: one device, no sharding)
+        os.environ.update(host_devices_env())
+    except ValueError as exc:  # a bad HAFC_JAX_DEVICES: one line, exit 2
+        print(f"hafc: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
     if cache_enabled():  # XLA's compilations persist (HAFC_JAX_CACHE=0: off)
         path = cache_dir() / "jax"
         try:

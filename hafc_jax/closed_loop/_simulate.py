@@ -23,6 +23,7 @@ from ..plant.linear import LinearPlant
 from . import _controller as controller
 from ._config import ConfigError, SimConfig
 from ._delay import push
+from ._devices import batch_devices, leading_size, pad_rows, padded_size, shard_batch
 from ._loop import LoopState, Signals, StepContext, damage_level, initial_state, vector_field
 from ._metrics import (
     STATUS_DIVERGED,
@@ -212,9 +213,9 @@ def _compiled(s: Structure):
 
 
 @functools.lru_cache(maxsize=64)
-def _compiled_batch(s: Structure):
+def _compiled_batch(s: Structure, devices: tuple):
     fn = functools.partial(_run_condition, s, plant_of(s))
-    return jax.jit(jax.vmap(fn, in_axes=(None, None, 0, 0)))
+    return shard_batch(jax.vmap(fn, in_axes=(None, None, 0, 0)), devices)
 
 
 @functools.lru_cache(maxsize=64)
@@ -228,9 +229,12 @@ def compiled(config_or_structure):
     return _compiled(_structure_of(config_or_structure))
 
 
-def compiled_batch(config_or_structure):
-    """The jitted batched run: run_params and numbers with a leading batch axis."""
-    return _compiled_batch(_structure_of(config_or_structure))
+def compiled_batch(config_or_structure, devices=None):
+    """The jitted batched run: run_params and numbers with a leading batch axis, split over
+    ``devices`` (default ``batch_devices()``: every local device; ``_devices.py``). With more
+    than one device the batch must be a multiple of their number (``simulate_batch`` pads)."""
+    devices = batch_devices() if devices is None else tuple(devices)
+    return _compiled_batch(_structure_of(config_or_structure), devices)
 
 
 def _condition(rp: RunParams):
@@ -277,11 +281,19 @@ def simulate(config: SimConfig, params: RunParams, *, jit: bool = True) -> Traje
 
 def simulate_batch(config: SimConfig, params: RunParams) -> Trajectory:
     """Run a batch (every leaf of ``params`` with the same leading axis); one compile per size.
-    Each run is simulated in the trim of its own flight condition and damage case."""
+    Each run is simulated in the trim of its own flight condition and damage case. The batch
+    is split over ``batch_devices()`` (padded to a multiple of their number with copies of
+    its last run, which are dropped): the same numbers as on one device."""
     check_precision()
     s = structure(config)
     tables, vectors, cn = inputs(config, params)
-    return compiled_batch(s)(tables, vectors, params, cn)
+    devices = batch_devices()
+    n = leading_size(params)
+    size = padded_size(n, len(devices))
+    if size == n:
+        return compiled_batch(s, devices)(tables, vectors, params, cn)
+    out = compiled_batch(s, devices)(tables, vectors, pad_rows(params, size), pad_rows(cn, size))
+    return tmap(lambda x: x[:n], out)
 
 
 def resolve(config: SimConfig, params: RunParams) -> Params:

@@ -20,7 +20,7 @@ import numpy as np
 from ..parameters import CONDITION_FIELDS
 from . import budget
 from .chunking import (
-    auto_batch_size,
+    choose_batch_size,
     default_max_batch,
     iter_chunks,
     memory_budget_bytes,
@@ -249,7 +249,10 @@ def plan_file(
     given = batch_size is not None
     if batch_size is None:
         budget_bytes = min(budget_bytes or memory_budget_bytes(), cap)
-        batch_size = auto_batch_size(per_run, grid.size, budget_bytes)
+        batch_size = choose_batch_size(  # memory estimate, or timed (chunking.py)
+            per_run, grid.size, budget_bytes, config=config, base_params=base_params,
+            simulate_batch=simulate_batch,
+        )  # fmt: skip
     budget.check_chunk(per_run, batch_size, cap, given=given)
     metric_shapes = {k: (v.shape[1:], v.dtype) for k, v in _fields(shapes.metrics).items()}
     history_shapes = None

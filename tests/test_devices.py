@@ -1,0 +1,184 @@
+"""The batch split over devices (closed_loop/_devices.py, host_devices.py) and the calibrated
+chunk size (sweep/chunking.py).
+
+The main check: the same batch simulated in a process with one host device and in one with two
+(the batch split by shard_map) gives the same bytes in every output leaf, statuses and NaN
+patterns included; the two-device process also runs an odd batch (padded to a multiple of the
+devices, the padding dropped). JAX reads its device count when it starts, hence subprocesses.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from workflow_common import TINY_LINEAR_CONFIG
+
+from hafc_jax.host_devices import DEVICES_ENV, host_devices_env, requested_devices
+from hafc_jax.sweep import chunking
+
+CHILD = textwrap.dedent(
+    """
+    import sys
+    import numpy as np
+    from hafc_jax.cli.main import _jax_defaults
+
+    _jax_defaults()  # the entry point's defaults: float64, HAFC_JAX_DEVICES host devices
+    import jax
+    from hafc_jax.closed_loop import default_params, load_config, simulate_batch, stack_params
+    from hafc_jax.closed_loop._devices import batch_devices
+
+    config_path, n_expected, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+    assert jax.config.jax_enable_x64
+    assert len(jax.devices()) == n_expected == len(batch_devices()), jax.devices()
+    cfg = load_config(config_path)
+    # Gamma from 1 to 1e7: the high ones diverge (status 1, NaN-bearing metrics)
+    params = stack_params([default_params(cfg, gamma=g) for g in np.logspace(0, 7, 8)])
+    traj = simulate_batch(cfg, params)
+    n_shards = len(traj.metrics.status.sharding.device_set)
+    arrays = {
+        jax.tree_util.keystr(p): np.asarray(v)
+        for p, v in jax.tree_util.tree_flatten_with_path(jax.device_get(traj))[0]
+    }
+    if n_expected > 1:  # an odd batch: padded to a multiple of the devices, padding dropped
+        odd = simulate_batch(cfg, jax.tree_util.tree_map(lambda a: a[:7], params))
+        for p, v in jax.tree_util.tree_flatten_with_path(jax.device_get(odd))[0]:
+            arrays["odd" + jax.tree_util.keystr(p)] = np.asarray(v)
+    np.savez(out, n_shards=n_shards, **arrays)
+    """
+)
+
+
+def _child_env(n: int) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("JAX_NUM_CPU_DEVICES", "XLA_FLAGS")}
+    env.update({DEVICES_ENV: str(n), "JAX_PLATFORMS": "cpu", "HAFC_JAX_CACHE": "0"})
+    return env
+
+
+def test_one_and_two_host_devices_give_the_same_bytes(tmp_path):
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY_LINEAR_CONFIG)
+    script = tmp_path / "child.py"
+    script.write_text(CHILD)
+    procs = {}
+    for n in (1, 2):  # both at once: each is mostly start-up and one compile
+        cmd = [sys.executable, str(script), str(cfg), str(n), str(tmp_path / f"out{n}.npz")]
+        procs[n] = subprocess.Popen(
+            cmd, env=_child_env(n), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
+    for n, proc in procs.items():
+        out, _ = proc.communicate(timeout=600)
+        assert proc.returncode == 0, f"{n} device(s):\n{out}"
+    one, two = np.load(tmp_path / "out1.npz"), np.load(tmp_path / "out2.npz")
+    assert int(one["n_shards"]) == 1 and int(two["n_shards"]) == 2  # it did split the batch
+    keys = [k for k in one.files if k != "n_shards"]
+    assert len(keys) > 10 and ".metrics.status" in keys, one.files
+    status = one[".metrics.status"]
+    # the batch must hold both outcomes, or equal statuses would prove little
+    assert (status == 0).any() and (status != 0).any(), status
+    # and non-finite values (failure_time_s is inf where a run did not fail), compared as bytes
+    assert any(not np.isfinite(one[k]).all() for k in keys if one[k].dtype.kind == "f")
+    for k in keys:
+        a, b = one[k], two[k]
+        assert a.dtype == b.dtype and a.shape == b.shape, k
+        assert a.tobytes() == b.tobytes(), f"{k} differs between 1 and 2 devices"
+        odd = two["odd" + k]
+        assert odd.shape == (7, *a.shape[1:]), k
+        assert odd.tobytes() == a[:7].tobytes(), f"{k}: padded odd batch differs"
+
+
+def test_requested_devices_and_the_environment(monkeypatch):
+    monkeypatch.delenv(DEVICES_ENV, raising=False)
+    assert requested_devices() is None
+    monkeypatch.setenv(DEVICES_ENV, "3")
+    assert requested_devices() == 3
+    assert host_devices_env({}) == {"JAX_NUM_CPU_DEVICES": "3"}
+    # JAX's own settings win
+    assert host_devices_env({"JAX_NUM_CPU_DEVICES": "1"}) == {}
+    assert host_devices_env({"XLA_FLAGS": "--xla_force_host_platform_device_count=4"}) == {}
+    for bad in ("0", "-1", "two", "1.5"):
+        monkeypatch.setenv(DEVICES_ENV, bad)
+        with pytest.raises(ValueError, match=DEVICES_ENV):
+            requested_devices()
+
+
+def test_bad_device_count_is_one_line_exit_2(tmp_path):
+    env = dict(os.environ, **{DEVICES_ENV: "many"})
+    env.pop("JAX_NUM_CPU_DEVICES", None)
+    code = "from hafc_jax.cli.main import main; main(['simulate', 'nope.toml'])"
+    proc = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f"hafc: error: {DEVICES_ENV} must be a positive integer, got 'many'"
+    ]
+
+
+def test_pad_rows_repeats_the_last_row():
+    from hafc_jax.closed_loop._devices import pad_rows, padded_size
+
+    assert [padded_size(n, 2) for n in (1, 2, 7, 8)] == [2, 2, 8, 8]
+    assert padded_size(5, 1) == 5
+    tree = {"a": np.arange(3.0), "b": np.arange(6).reshape(3, 2)}
+    out = pad_rows(tree, 4)
+    np.testing.assert_array_equal(out["a"], [0.0, 1.0, 2.0, 2.0])
+    np.testing.assert_array_equal(out["b"], [[0, 1], [2, 3], [4, 5], [4, 5]])
+
+
+def test_batch_sizes_are_device_multiples():
+    assert chunking.device_multiple(257, 2) == 256
+    assert chunking.device_multiple(1, 2) == 2  # one run per device at least
+    assert chunking.batch_candidates(10**6, 2, accelerator=False) == [256, 1024]
+    assert chunking.batch_candidates(600, 2, accelerator=False) == [256]
+    assert chunking.batch_candidates(100, 2, accelerator=False) == [100]
+    assert chunking.batch_candidates(10**6, 1, accelerator=True) == [1024, 4096]
+
+
+def test_pick_batch_size_takes_the_best_rate():
+    steps = 50
+    rate = {256: 9.0e4, 1024: 1.2e5}  # run-steps/s of a made-up machine
+    got = chunking.pick_batch_size(lambda b: b * steps / rate[b], [256, 1024], steps)
+    assert got["batch_size"] == 1024
+    np.testing.assert_allclose([got["run_steps_per_s"][b] for b in rate], list(rate.values()))
+    rate[256] = 2e5
+    assert (
+        chunking.pick_batch_size(lambda b: b * steps / rate[b], [256, 1024], steps)["batch_size"]
+        == 256
+    )
+
+
+def test_calibration_only_for_the_closed_loop_and_cached(tmp_path, monkeypatch):
+    import hafc_jax
+    from hafc_jax.closed_loop import default_params, load_config, simulate_batch
+
+    hafc_jax.enable_x64()
+    cfg_path = tmp_path / "tiny.toml"
+    cfg_path.write_text(TINY_LINEAR_CONFIG)
+    cfg = load_config(cfg_path)
+    base = default_params(cfg)
+    # small candidates and thresholds so that a tiny grid calibrates
+    monkeypatch.setattr(chunking, "CANDIDATES_PER_DEVICE_CPU", (2, 8))
+    monkeypatch.setattr(chunking, "CALIBRATION_MIN_CHUNKS", 1)
+    monkeypatch.setattr(chunking, "CALIBRATION_MIN_RUN_STEPS", 1)
+    monkeypatch.setattr(chunking, "_calibrated", {})
+    kw = dict(config=cfg, base_params=base)
+    # a backend that is not the closed loop's: the memory estimate, no timing
+    fake = chunking.choose_batch_size(100, 64, 10**9, simulate_batch=lambda c, p: None, **kw)
+    assert fake == chunking.auto_batch_size(100, 64, 10**9)
+    assert chunking.last_calibrations() == {}
+    monkeypatch.setenv(chunking.CALIBRATION_ENV, "0")
+    off = chunking.choose_batch_size(100, 64, 10**9, simulate_batch=simulate_batch, **kw)
+    assert off == fake and chunking.last_calibrations() == {}
+    monkeypatch.delenv(chunking.CALIBRATION_ENV)
+    got = chunking.choose_batch_size(100, 64, 10**9, simulate_batch=simulate_batch, **kw)
+    (result,) = chunking.last_calibrations().values()
+    assert got == result["batch_size"] and set(result["run_steps_per_s"]) == {2, 8}
+    assert 0 < result["steps"] <= cfg.n_steps
+    # the second sweep of the same structure reuses the choice
+    monkeypatch.setattr(chunking, "pick_batch_size", None)  # would fail if called
+    assert chunking.choose_batch_size(100, 64, 10**9, simulate_batch=simulate_batch, **kw) == got
