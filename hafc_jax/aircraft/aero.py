@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from .interp import Table, interp
+from .interp import Located, Table, interp, locate
 from .mass import surfaces_alive
 from .tables import GTMModel
 
@@ -38,37 +38,55 @@ RATE_NORMALISATION_FACTOR = KNOTS_TO_FPS_NASA * FPS_TO_KNOTS_NASA
 
 
 def _embed(c3: Array, idx: tuple[int, int, int]) -> Array:
-    return jnp.zeros(6, dtype=c3.dtype).at[jnp.asarray(idx)].set(c3)
+    """(..., 3) -> (..., 6) with c3 at the positions idx, zeros elsewhere (no scatter)."""
+    zero = jnp.zeros_like(c3[..., 0])
+    parts = [zero] * 6
+    for j, i in enumerate(idx):
+        parts[i] = c3[..., j]
+    return jnp.stack(parts, axis=-1)
 
 
-def _aileron(aero, a, b, d_ail, alive):
-    # right aileron at (beta, d), left by mirror symmetry at (-beta, -d): one batched lookup
-    points = jnp.stack([jnp.stack([a, b, d_ail]), jnp.stack([a, -b, -d_ail])])
-    right, left = jax.vmap(lambda p: interp(aero.aileron, p))(points)
+def _aileron(aero, a, b, d_ail, alive, cells):
+    # right aileron at (beta, d), left by mirror symmetry at (-beta, -d)
+    la, lb, lmb = cells
+    right = interp(aero.aileron, jnp.stack([a, b, d_ail]), located=(la, lb, None))
+    left = interp(aero.aileron, jnp.stack([a, -b, -d_ail]), located=(la, lmb, None))
     return alive[1] * right + alive[0] * jnp.asarray(MIRROR) * left
 
 
-def _rudder(aero, a, b, d_rud, alive):
+def _rudder(aero, a, b, d_rud, alive, cells):
     # The table holds negative deflections only: a positive deflection is the mirror image.
     # s * d = -|d| with s held constant, so d/d(d) stays the table slope (no kink from |d| in the
     # lateral coefficients; CX, CZ, Cm keep the physical kink at d = 0).
+    la, lb, lmb = cells
     s = jax.lax.stop_gradient(jnp.where(d_rud >= 0.0, -1.0, 1.0))
-    table = interp(aero.rudder, jnp.stack([a, s * b, s * d_rud]))
+    l_sb = Located(*(jnp.where(s > 0.0, u, v) for u, v in zip(lb, lmb, strict=True)))  # s * b
+    table = interp(aero.rudder, jnp.stack([a, s * b, s * d_rud]), located=(la, l_sb, None))
     table = table * jnp.where(jnp.asarray(LATERAL), s, 1.0)
     weights = alive[2] * jnp.asarray(RUDDER_UPPER) + alive[3] * jnp.asarray(RUDDER_LOWER)
     return weights * table
 
 
-def _elevator_and_stabilizer(aero, a, b, d_ele, alive):
+def _elevator_and_stabilizer(aero, a, b, d_ele, alive, cells):
+    la, lb, _ = cells
     zero = jnp.zeros_like(a)
-    points = jnp.stack([jnp.stack([a, b, zero, d_ele]), jnp.stack([a, b, zero, zero])])
-    e_d, e_0 = jax.vmap(lambda p: interp(aero.elevator, p))(points)  # [CX, CZ, Cm] each
-    de = e_d - e_0
+    l_stab = locate(aero.elevator.grids[2], zero)
+    l_zero = locate(aero.elevator.grids[3], zero)
+    e_d = interp(aero.elevator, jnp.stack([a, b, zero, d_ele]), located=(la, lb, l_stab, None))
+    e_0 = interp(aero.elevator, jnp.stack([a, b, zero, zero]), located=(la, lb, l_stab, l_zero))
+    de = e_d - e_0  # [CX, CZ, Cm]
     segments = alive[4:8]
     long_factor = 0.25 * jnp.sum(segments)
     arm = 0.25 * jnp.sum(segments * jnp.asarray(ELEVATOR_ARMS))
-    c6 = _embed(long_factor * de + alive[8] * e_0, LON_IDX)
-    return c6.at[3].add(arm * de[1]).at[5].add(-arm * de[0])
+    lon = long_factor * de + alive[8] * e_0
+    return jnp.stack([lon[0], zero, lon[1], arm * de[1], lon[2], -arm * de[0]])
+
+
+def _clipped(cell: Located) -> Located:
+    """The cell of a coordinate held inside the breakpoints, from the cell of the coordinate:
+    the same cell, the weight clipped to [0, 1] (exactly what a lookup at the clipped point
+    finds)."""
+    return Located(cell.i, jnp.clip(cell.t, 0.0, 1.0))
 
 
 def _clip_to(table: Table, point: Array) -> Array:
@@ -77,11 +95,11 @@ def _clip_to(table: Table, point: Array) -> Array:
     return jnp.clip(point, lo, hi)
 
 
-def _rate_terms(aero, a, hats):
+def _rate_terms(aero, a, hats, l_roll_alpha):
     """(2, 3, 6): rate terms [extrapolated, clipped] for rates [p, q, r].
 
     Holding a lookup's point inside the breakpoints is the same as clipping the table, so both
-    paths share one batched lookup per table."""
+    paths share one search per breakpoint vector."""
     out = []
     for table, hat, idx in (
         (aero.roll_rate, hats[0], LAT_IDX),
@@ -89,13 +107,12 @@ def _rate_terms(aero, a, hats):
         (aero.yaw_rate, hats[2], LAT_IDX),
     ):
         point = jnp.stack([a, hat])
-        both = jax.vmap(lambda p, t=table: interp(t, p))(jnp.stack([point, _clip_to(table, point)]))
-        out.append(jax.vmap(lambda c, i=idx: _embed(c, i))(both))
+        la = l_roll_alpha if table is aero.roll_rate else locate(table.grids[0], a)
+        lh = locate(table.grids[1], hat)
+        extrapolated = interp(table, point, located=(la, lh))
+        clipped = interp(table, _clip_to(table, point), located=(_clipped(la), _clipped(lh)))
+        out.append(_embed(jnp.stack([extrapolated, clipped]), idx))
     return jnp.stack(out, axis=1)
-
-
-def _case_table(table: Table, k: Array) -> Table:
-    return Table(table.grids, table.data[k])
 
 
 def aero_coefficients(
@@ -121,23 +138,33 @@ def aero_coefficients(
     on = jnp.asarray(damage_on, dtype=a.dtype)
     alive = surfaces_alive(gtm, k, on)
 
-    c6 = interp(aero.basic, jnp.stack([a, b]))
-    c6 = c6 + _aileron(aero, a, b, d_ail, alive)
-    c6 = c6 + _rudder(aero, a, b, d_rud, alive)
-    c6 = c6 + _elevator_and_stabilizer(aero, a, b, d_ele, alive)
+    # One search per breakpoint vector, shared by the tables on it (tables.py checks which
+    # tables share their breakpoints when it loads them).
+    alpha_grid, beta_grid = aero.basic.grids
+    cells = (locate(alpha_grid, a), locate(beta_grid, b), locate(beta_grid, -b))
+    c6 = interp(aero.basic, jnp.stack([a, b]), located=cells[:2])
+    c6 = c6 + _aileron(aero, a, b, d_ail, alive, cells)
+    c6 = c6 + _rudder(aero, a, b, d_rud, alive, cells)
+    c6 = c6 + _elevator_and_stabilizer(aero, a, b, d_ele, alive, cells)
 
     # Rate terms: undamaged tables extrapolate; the damaged path clips them and scales each
     # rate's six-vector by ddscale, plus the side-force increments ddinc (CY only).
-    rates = _rate_terms(aero, a, rate_hats)
+    l_roll_alpha = locate(aero.roll_rate.grids[0], a)  # also ddinc's breakpoints
+    rates = _rate_terms(aero, a, rate_hats, l_roll_alpha)
     undamaged = rates[0].sum(0)
-    scale = interp(_case_table(aero.damage_rate_scale, k), a[None], (True,))  # (3, 6)
-    increment = interp(_case_table(aero.damage_rate_increment, k), a[None])  # (3, 6)
+    l_dmg_alpha = locate(aero.damage_basic.grids[0], a, clip=True)  # also ddscale's
+    scale = interp(aero.damage_rate_scale, a[None], (True,), (k,), (l_dmg_alpha,))  # (3, 6)
+    increment = interp(aero.damage_rate_increment, a[None], index=(k,), located=(l_roll_alpha,))
     damaged = (scale * rates[1]).sum(0)
-    damaged = damaged.at[1].add(increment[:, 1] @ rate_hats)
+    zero = jnp.zeros_like(a)
+    side_force = increment[:, 1] @ rate_hats
+    damaged = damaged + jnp.stack([zero, side_force, zero, zero, zero, zero])
     rate_on = on * (k > 0)
     c6 = c6 + undamaged + rate_on * (damaged - undamaged)
 
-    dmg = interp(_case_table(aero.damage_basic, k), jnp.stack([a, b]), (True, True))
+    l_dmg_beta = locate(aero.damage_basic.grids[1], b, clip=True)
+    located = (l_dmg_alpha, l_dmg_beta)
+    dmg = interp(aero.damage_basic, jnp.stack([a, b]), (True, True), (k,), located)
     return c6 + on * dmg
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jax import Array
 
+from ..linalg3 import solve3
 from .mass import G_FTPS2, MassProperties
 from .state import GTMState
 
@@ -59,7 +60,7 @@ def rigid_body_derivative(
     uvw, pqr = state.uvw, state.pqr
     uvw_dot = force / mass.mass + gravity_body(state.euler) - jnp.cross(pqr, uvw)
     inertia = mass.inertia
-    pqr_dot = jnp.linalg.solve(inertia, moment - jnp.cross(pqr, inertia @ pqr))
+    pqr_dot = solve3(inertia, moment - jnp.cross(pqr, inertia @ pqr))
     return GTMState(
         uvw=uvw_dot,
         pqr=pqr_dot,

@@ -125,7 +125,34 @@ def _case_leading(data: np.ndarray, axis: int, neutral: float) -> np.ndarray:
     return np.concatenate([np.full_like(moved[:1], neutral), moved], axis=0)
 
 
+# Tables whose lookups share one search per breakpoint vector in aero.py: (table, axis) pairs
+# whose breakpoints must be identical (checked on loading, so that new data cannot silently
+# break the sharing).
+SHARED_BREAKPOINTS = (
+    (("C6_bas", "alpha"), ("dC6_ail", "alpha"), ("dC6_rud", "alpha"), ("dC3_ele", "alpha")),
+    (("C6_bas", "beta"), ("dC6_ail", "beta"), ("dC6_rud", "beta"), ("dC3_ele", "beta")),
+    (("dC3_p", "alpha"), ("dC6_damage.ddinc", "alpha")),
+    (("dC6_damage.bas", "alpha"), ("dC6_damage.ddscale", "alpha")),
+)
+
+
+def check_shared_breakpoints(npz) -> None:
+    """Raise ValueError if tables that aero.py reads with one shared search differ in their
+    breakpoints."""
+    for group in SHARED_BREAKPOINTS:
+        (name0, axis0), *rest = group
+        ref = np.asarray(npz[f"{name0}.{axis0}"])
+        for name, axis in rest:
+            other = np.asarray(npz[f"{name}.{axis}"])
+            if other.shape != ref.shape or not np.array_equal(other, ref):
+                raise ValueError(
+                    f"aero tables: {name}.{axis} differs from {name0}.{axis0}; aero.py shares one"
+                    " breakpoint search between them"
+                )
+
+
 def _aero_tables(npz) -> AeroTables:
+    check_shared_breakpoints(npz)
     dmg_alpha = jnp.asarray(npz["dC6_damage.bas.alpha"])
     return AeroTables(
         basic=_table(npz, "C6_bas", "alpha", "beta"),

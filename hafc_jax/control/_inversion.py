@@ -5,6 +5,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jax import Array
 
+from ..linalg3 import solve3
+
 
 def guarded_solve(B_hat: Array, rhs: Array, floor: Array) -> Array:
     """Tikhonov-regularised solve: (B^T B + floor^2 I)^-1 B^T rhs.
@@ -15,6 +17,8 @@ def guarded_solve(B_hat: Array, rhs: Array, floor: Array) -> Array:
     """
     n = B_hat.shape[-1]
     M = B_hat.T @ B_hat + floor**2 * jnp.eye(n)
+    if n == 3:  # the loop's case: closed form, no LAPACK call per batch member (linalg3.py)
+        return solve3(M, B_hat.T @ rhs)
     return jnp.linalg.solve(M, B_hat.T @ rhs)
 
 
