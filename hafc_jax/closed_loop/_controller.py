@@ -30,7 +30,10 @@ class Constants(NamedTuple):
 
 def constants(params: Params) -> Constants:
     g = params.gains
-    P = control.lyapunov_p(g.kp, g.ki)
+    # Eq. (16)'s closed form for diagonal gains (checked against scipy in
+    # tests/test_analysis_lyapunov.py), not the 36 x 36 numerical solve: no LAPACK call in the
+    # compiled run, which on several host devices can hang (docs/design.md, Devices)
+    P = control.pi_lyapunov_matrix(g.kp, g.ki)
     _, b = control.error_matrices(g.kp, g.ki)
     return Constants(
         Pb=P @ b,
