@@ -9,13 +9,16 @@ JAX reads its device count once, when it starts, so every variant runs in its ow
 process (this script with ``--child``); the parent starts them one after the other, collects
 their JSON and compares their outputs. The variants:
 
-- ``1dev``: one host device, XLA's default threading (the baseline);
+- ``1dev``: one host device, XLA's default threading (the baseline), ``simulate_batch``'s
+  path: the batch as two half-batch blocks in turn (``closed_loop._devices.run_blocks``);
+- ``1dev-whole``: one device, one call on the whole batch (no blocks): what the blocks cost
+  on one device; its last bits may differ (the block is the unit the numbers depend on);
 - ``1dev-1core``: one device pinned to one core (``sched_setaffinity``): what XLA's own
   intra-op threading buys on the baseline;
 - ``1dev-eigen1``: one device with ``--xla_cpu_multi_thread_eigen=false``;
 - ``2dev``: two host devices (``JAX_NUM_CPU_DEVICES=2``, the same as
   ``--xla_force_host_platform_device_count=2``), the batch split by ``simulate_batch``'s
-  ``shard_map`` (``hafc_jax/closed_loop/_devices.py``);
+  ``shard_map`` (``hafc_jax/closed_loop/_devices.py``), one half-batch block per device;
 - ``2dev-gspmd``: two devices, the plain vmapped jit with the batch sharded by
   ``NamedSharding`` in and out (XLA's SPMD partitioner instead of ``shard_map``);
 - ``2dev-eigen1``: two devices with Eigen's threading off.
@@ -26,7 +29,9 @@ Configs: configs/gtm_damaged_wing.toml (damage case 4, 100 kt, 1000 ft) over a 2
 diverge, so status codes and NaN patterns are compared too). Per variant, config and batch:
 lower + compile timed on its own, then the median of ``--repeats`` runs of the compiled
 function (each ended by ``block_until_ready``). Every output leaf (metrics, final weights,
-histories) of every variant is compared byte for byte with ``1dev``'s.
+histories) of every variant is compared byte for byte with ``1dev``'s; the exit status is 1
+unless every variant on ``simulate_batch``'s path (all but ``1dev-whole`` and ``2dev-gspmd``)
+is equal.
 
 Every ratio is a time of ``1dev`` over the variant's, the same batch, run minutes apart in
 another process: on a shared machine the load moves in between, so the load average is
@@ -61,6 +66,7 @@ CONFIGS = {
 # name: (host devices, extra XLA flags, pin to one core, partitioning)
 VARIANTS = {
     "1dev": (1, "", False, "shard_map"),
+    "1dev-whole": (1, "", False, "whole"),
     "1dev-1core": (1, "", True, "shard_map"),
     "1dev-eigen1": (1, "--xla_cpu_multi_thread_eigen=false", False, "shard_map"),
     "2dev": (2, "", False, "shard_map"),
@@ -114,7 +120,7 @@ def child(job: dict) -> dict:
     import hafc_jax
     from hafc_jax.cache import enable_compilation_cache
     from hafc_jax.closed_loop import compiled_batch, inputs, load_config, structure
-    from hafc_jax.closed_loop._devices import batch_devices
+    from hafc_jax.closed_loop._devices import batch_blocks, batch_devices, run_blocks
 
     hafc_jax.enable_x64()
     enable_compilation_cache()
@@ -131,13 +137,24 @@ def child(job: dict) -> dict:
             t0 = time.perf_counter()
             tables, vectors, cn = inputs(config, params)  # the trim (cached on disk)
             t_inputs = time.perf_counter() - t0
+            # simulate_batch's path (run_blocks: lcm(devices, 2) equal blocks, one per device
+            # a call), or one call on the whole batch ("whole", "gspmd")
+            blocked = job["partition"] == "shard_map"
+            rows_per_call = n // batch_blocks(len(devices)) * len(devices) if blocked else n
+            part = jax.tree_util.tree_map(lambda x, r=rows_per_call: x[:r], (params, cn))
             t0 = time.perf_counter()
-            exe = fn.lower(tables, vectors, params, cn).compile()
+            exe = fn.lower(tables, vectors, *part).compile()
             t_compile = time.perf_counter() - t0
+
+            def call(exe=exe, blocked=blocked, params=params, cn=cn, tables=tables, v=vectors):
+                if blocked:
+                    return run_blocks(exe, len(devices), (tables, v), (params, cn))
+                return exe(tables, v, params, cn)
+
             times, traj = [], None
             for _ in range(job["repeats"]):
                 t0 = time.perf_counter()
-                traj = jax.block_until_ready(exe(tables, vectors, params, cn))
+                traj = jax.block_until_ready(call())
                 times.append(time.perf_counter() - t0)
             leaves = jax.tree_util.tree_flatten_with_path(jax.device_get(traj))[0]
             arrays = {jax.tree_util.keystr(p): np.asarray(v) for p, v in leaves}
@@ -149,6 +166,7 @@ def child(job: dict) -> dict:
                     config=name,
                     batch=n,
                     steps=s.n_steps,
+                    rows_per_call=rows_per_call,
                     inputs_s=t_inputs,
                     compile_s=t_compile,
                     run_s=t_run,
@@ -320,7 +338,8 @@ def main(argv=None) -> int:
                 eq, bad = _bitwise_equal(base["outputs"], r["outputs"])
                 r["bitwise_equal_baseline"] = eq
                 r["differing_leaves"] = bad
-                all_equal &= eq
+                if VARIANTS[res["variant"]][3] == "shard_map":  # the simulate_batch path
+                    all_equal &= eq
                 r["speedup_vs_baseline"] = base["run_s"] / r["run_s"]
         for res in results.values():
             for r in res["rows"]:

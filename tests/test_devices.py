@@ -130,9 +130,33 @@ def test_pad_rows_repeats_the_last_row():
     np.testing.assert_array_equal(out["b"], [[0, 1], [2, 3], [4, 5], [4, 5]])
 
 
+def test_run_blocks_calls_one_block_per_device():
+    from hafc_jax.closed_loop._devices import run_blocks
+
+    seen = []
+
+    def call(shared, x):  # a stand-in for the compiled batch: records the rows of each call
+        seen.append(np.asarray(x).copy())
+        return {"y": shared + 10 * x}
+
+    x = np.arange(7.0)
+    out = run_blocks(call, 1, (1.0,), (x,))  # one device: two blocks of 4 rows in turn
+    np.testing.assert_array_equal(out["y"], 1.0 + 10 * x)
+    assert [s.tolist() for s in seen] == [[0, 1, 2, 3], [4, 5, 6, 6]]
+    seen.clear()
+    out = run_blocks(call, 2, (1.0,), (x,))  # two devices: both blocks in one call
+    np.testing.assert_array_equal(out["y"], 1.0 + 10 * x)
+    assert [s.tolist() for s in seen] == [[0, 1, 2, 3, 4, 5, 6, 6]]
+    seen.clear()
+    run_blocks(call, 1, (1.0,), (x[:1],))  # one run: its padding block is not run
+    assert [s.tolist() for s in seen] == [[0]]
+
+
 def test_batch_sizes_are_device_multiples():
-    assert chunking.device_multiple(257, 2) == 256
-    assert chunking.device_multiple(1, 2) == 2  # one run per device at least
+    assert chunking.batch_multiple(1) == chunking.batch_multiple(2) == 2  # two blocks
+    assert chunking.batch_multiple(3) == 6 and chunking.batch_multiple(4) == 4
+    assert chunking.device_multiple(257, 2) == 256 == chunking.device_multiple(257, 1)
+    assert chunking.device_multiple(1, 2) == 1  # below one block each: kept (padded later)
     assert chunking.batch_candidates(10**6, 2, accelerator=False) == [256, 1024]
     assert chunking.batch_candidates(600, 2, accelerator=False) == [256]
     assert chunking.batch_candidates(100, 2, accelerator=False) == [100]
@@ -182,3 +206,27 @@ def test_calibration_only_for_the_closed_loop_and_cached(tmp_path, monkeypatch):
     # the second sweep of the same structure reuses the choice
     monkeypatch.setattr(chunking, "pick_batch_size", None)  # would fail if called
     assert chunking.choose_batch_size(100, 64, 10**9, simulate_batch=simulate_batch, **kw) == got
+
+
+def test_no_lapack_call_in_the_batched_step(tmp_path):
+    """A LAPACK custom call fans out into XLA's intra-op pool; in a batch split over host
+    devices it hung the GTM step (docs/design.md, Devices). The run (step, constants,
+    inversion) lowers to none."""
+    import hafc_jax
+    from hafc_jax.closed_loop import (
+        compiled_batch,
+        default_params,
+        inputs,
+        load_config,
+        stack_params,
+    )
+
+    hafc_jax.enable_x64()
+    cfg_path = tmp_path / "tiny.toml"
+    cfg_path.write_text(TINY_LINEAR_CONFIG + 'indirect = "rls"\n')
+    cfg = load_config(cfg_path)
+    params = stack_params([default_params(cfg)] * 2)
+    tables, vectors, cn = inputs(cfg, params)
+    text = compiled_batch(cfg).lower(tables, vectors, params, cn).as_text()
+    assert "stablehlo" in text  # the lowered module
+    assert "lapack" not in text

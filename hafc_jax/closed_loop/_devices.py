@@ -2,10 +2,18 @@
 
 ``simulate_batch`` runs the vmapped closed loop under ``jax.shard_map`` over a one-axis
 ``Mesh`` of the devices ``batch_devices()`` names (every local device of the default backend
-unless ``HAFC_JAX_DEVICES`` says fewer). Each device runs the same program on its contiguous
-slice of the batch, so a run's numbers do not depend on how many devices share the batch
-(tests/test_devices.py compares 1 and 2 host devices bitwise). The shared, unbatched inputs
-(the aircraft tables, the vector leaves) are replicated.
+unless ``HAFC_JAX_DEVICES`` says fewer). The shared, unbatched inputs (the aircraft tables, the
+vector leaves) are replicated.
+
+The unit a run's numbers depend on is the *block*, not the batch: XLA's CPU code rounds a
+reduction differently for different row counts (a vmapped ``jnp.sum`` over 16 or more elements
+differs in its last bit between 128 and 256 rows), so a batch is always computed as
+``batch_blocks(n_devices)`` = lcm(n_devices, REPRODUCIBLE_BLOCKS) equal blocks by one
+compiled program of one block per device, called once per group of blocks (``run_blocks``).
+With REPRODUCIBLE_BLOCKS = 2, one device runs a batch as two half-batches in turn and two
+devices run the halves side by side: the same program on the same rows, the same bytes
+(tests/test_devices.py compares 1 and 2 host devices bitwise). Device counts with another
+lcm (4 devices: 4 blocks) agree to rounding only.
 
 On a CPU JAX sees one device unless told otherwise before it starts; ``hafc``'s entry point asks
 for one host device per available core (``hafc_jax.host_devices``, through JAX's
@@ -14,6 +22,7 @@ for one host device per available core (``hafc_jax.host_devices``, through JAX's
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 
 import jax
@@ -22,6 +31,9 @@ import numpy as np
 from ..host_devices import requested_devices
 
 BATCH_AXIS = "batch"
+# Every batch is computed as a multiple of this many equal blocks, whatever the device count
+# (see the module docstring): 1 and 2 devices give the same bytes.
+REPRODUCIBLE_BLOCKS = 2
 
 
 def batch_devices() -> tuple:
@@ -53,9 +65,39 @@ def shard_batch(fn: Callable, devices: Sequence) -> Callable:
     return jax.jit(mapped, in_shardings=(r, r, s, s), out_shardings=s)
 
 
-def padded_size(n: int, n_devices: int) -> int:
-    """``n`` rounded up to a multiple of ``n_devices``."""
-    return -(-n // n_devices) * n_devices
+def batch_blocks(n_devices: int) -> int:
+    """How many equal blocks a batch is computed as on ``n_devices`` devices."""
+    return math.lcm(max(1, n_devices), REPRODUCIBLE_BLOCKS)
+
+
+def padded_size(n: int, multiple: int) -> int:
+    """``n`` rounded up to a multiple of ``multiple``."""
+    return -(-n // multiple) * multiple
+
+
+def run_blocks(call: Callable, n_devices: int, shared: tuple, batched: tuple):
+    """``call(*shared, *batched_rows)`` over the batch as ``batch_blocks(n_devices)`` equal
+    blocks, ``n_devices`` blocks per call (``call`` is ``shard_batch``'s function), the outputs
+    concatenated in order. The batch is padded with copies of its last row to a whole number of
+    blocks; a call whose rows are all padding is skipped; the padding is dropped."""
+    n = leading_size(batched)
+    k = batch_blocks(n_devices)
+    block = -(-n // k)
+    rows = block * n_devices  # per call
+    batched = pad_rows(batched, block * k)
+    outs = []
+    for start in range(0, n, rows):
+        part = jax.tree_util.tree_map(lambda x, a=start: x[a : a + rows], batched)
+        outs.append(call(*shared, *part))
+    if len(outs) == 1:
+        out = outs[0]
+    else:
+        import jax.numpy as jnp
+
+        out = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *outs)
+    if leading_size(out) == n:
+        return out
+    return jax.tree_util.tree_map(lambda x: x[:n], out)
 
 
 def pad_rows(tree, size: int):

@@ -23,7 +23,7 @@ from ..plant.linear import LinearPlant
 from . import _controller as controller
 from ._config import ConfigError, SimConfig
 from ._delay import push
-from ._devices import batch_devices, leading_size, pad_rows, padded_size, shard_batch
+from ._devices import batch_devices, run_blocks, shard_batch
 from ._loop import LoopState, Signals, StepContext, damage_level, initial_state, vector_field
 from ._metrics import (
     STATUS_DIVERGED,
@@ -232,7 +232,9 @@ def compiled(config_or_structure):
 def compiled_batch(config_or_structure, devices=None):
     """The jitted batched run: run_params and numbers with a leading batch axis, split over
     ``devices`` (default ``batch_devices()``: every local device; ``_devices.py``). With more
-    than one device the batch must be a multiple of their number (``simulate_batch`` pads)."""
+    than one device the batch must be a multiple of their number. ``simulate_batch`` calls it
+    once per group of blocks (``_devices.run_blocks``), which is what makes its numbers the
+    same on 1 and 2 devices; one call on a whole batch is one block per device."""
     devices = batch_devices() if devices is None else tuple(devices)
     return _compiled_batch(_structure_of(config_or_structure), devices)
 
@@ -282,18 +284,13 @@ def simulate(config: SimConfig, params: RunParams, *, jit: bool = True) -> Traje
 def simulate_batch(config: SimConfig, params: RunParams) -> Trajectory:
     """Run a batch (every leaf of ``params`` with the same leading axis); one compile per size.
     Each run is simulated in the trim of its own flight condition and damage case. The batch
-    is split over ``batch_devices()`` (padded to a multiple of their number with copies of
-    its last run, which are dropped): the same numbers as on one device."""
+    is split over ``batch_devices()`` in equal blocks (``_devices.run_blocks``; padded with
+    copies of its last run, which are dropped): 1 and 2 devices give the same bytes."""
     check_precision()
     s = structure(config)
     tables, vectors, cn = inputs(config, params)
     devices = batch_devices()
-    n = leading_size(params)
-    size = padded_size(n, len(devices))
-    if size == n:
-        return compiled_batch(s, devices)(tables, vectors, params, cn)
-    out = compiled_batch(s, devices)(tables, vectors, pad_rows(params, size), pad_rows(cn, size))
-    return tmap(lambda x: x[:n], out)
+    return run_blocks(compiled_batch(s, devices), len(devices), (tables, vectors), (params, cn))
 
 
 def resolve(config: SimConfig, params: RunParams) -> Params:

@@ -1,9 +1,10 @@
 """Batch size from a memory estimate (and, for large grids, a short timed calibration), and the
 split of the remaining work into chunks.
 
-The batch of a chunk is split over the local devices (``closed_loop._devices``), so every size
-chosen here is a multiple of their number; a size given by the user (``--batch-size``) is
-taken as is (``simulate_batch`` pads it to a multiple with copies that are dropped).
+The batch of a chunk is split over the local devices in equal blocks (``closed_loop._devices``),
+so every size chosen here is a multiple of the block count (lcm(devices, 2)); a size given by
+the user (``--batch-size``) is taken as is (``simulate_batch`` pads it with copies that are
+dropped).
 """
 
 from __future__ import annotations
@@ -93,10 +94,20 @@ def auto_batch_size(
     return device_multiple(int(batch))
 
 
+def batch_multiple(n_devices: int | None = None) -> int:
+    """What every chosen batch is a multiple of: the number of equal blocks a batch is
+    computed as (``closed_loop._devices.batch_blocks``: lcm(devices, 2)), so that no chunk
+    is padded."""
+    from hafc_jax.closed_loop._devices import batch_blocks
+
+    return batch_blocks(n_batch_devices() if n_devices is None else n_devices)
+
+
 def device_multiple(batch: int, n_devices: int | None = None) -> int:
-    """``batch`` rounded down to a multiple of the device count (never below one per device)."""
-    n = n_batch_devices() if n_devices is None else n_devices
-    return int(max(n, batch - batch % n))
+    """``batch`` rounded down to a multiple of ``batch_multiple``; one smaller is kept (the
+    memory estimate's, padded inside ``simulate_batch``)."""
+    m = batch_multiple(n_devices)
+    return int(batch - batch % m if batch >= m else batch)
 
 
 def iter_chunks(todo: np.ndarray, batch_size: int) -> Iterator[np.ndarray]:
@@ -161,7 +172,7 @@ def _closed_loop_timer(config, base_params):
     import jax
 
     from hafc_jax.closed_loop import inputs, structure
-    from hafc_jax.closed_loop._devices import batch_devices
+    from hafc_jax.closed_loop._devices import batch_devices, run_blocks
     from hafc_jax.closed_loop._simulate import compiled_batch
 
     s = structure(config)
@@ -178,11 +189,15 @@ def _closed_loop_timer(config, base_params):
         p = type(base_params)(**leaves)
         tables, vectors, cn = inputs(config, p)
         fn = compiled_batch(short, devices)
-        jax.block_until_ready(fn(tables, vectors, p, cn))  # the compile and first touch
+
+        def run():  # simulate_batch's path: the blocks, one per device a call
+            return jax.block_until_ready(run_blocks(fn, len(devices), (tables, vectors), (p, cn)))
+
+        run()  # the compile and first touch
         best = float("inf")
         for _ in range(CALIBRATION_REPEATS):
             t0 = time.perf_counter()
-            jax.block_until_ready(fn(tables, vectors, p, cn))
+            run()
             best = min(best, time.perf_counter() - t0)
         return best
 
