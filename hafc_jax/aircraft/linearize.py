@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from ._one_shot import ONE_SHOT_COMPILER_OPTIONS
 from .dynamics import state_derivative
 from .state import Controls, GTMState, body_velocity
 from .tables import GTMModel
@@ -99,8 +100,7 @@ def linearize(
     return _linearize(gtm, tr, k, jnp.asarray(on, dtype=jnp.float64))
 
 
-@jax.jit
-def _linearize(gtm: GTMModel, tr: Trim, k: Array, on: Array) -> LinearModel:
+def _linearize_one(gtm: GTMModel, tr: Trim, k: Array, on: Array) -> LinearModel:
     s0 = trim_vector(tr)
     u0 = tr.controls.surfaces
     A, B = jax.jacfwd(lambda s, u: reduced_derivative(gtm, s, u, tr, k, on), argnums=(0, 1))(s0, u0)
@@ -135,4 +135,7 @@ def linearize_batch(
     return _linearize_batch(gtm, trims, k, on)
 
 
-_linearize_batch = jax.jit(jax.vmap(_linearize, in_axes=(None, 0, 0, 0)))
+_linearize = jax.jit(_linearize_one, compiler_options=ONE_SHOT_COMPILER_OPTIONS)
+_linearize_batch = jax.jit(
+    jax.vmap(_linearize_one, in_axes=(None, 0, 0, 0)), compiler_options=ONE_SHOT_COMPILER_OPTIONS
+)

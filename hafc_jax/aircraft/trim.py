@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from ._one_shot import ONE_SHOT_COMPILER_OPTIONS
 from .atmosphere import KT_TO_FPS, atmosphere, tas_from_eas
 from .dynamics import state_derivative
 from .engines import engine_thrust
@@ -88,8 +89,7 @@ def _trim_point(z: Array, tas: Array, altitude: Array, wings_level: bool, rudder
     return state, controls, alpha, beta, phi, theta
 
 
-@partial(jax.jit, static_argnames=("wings_level", "max_iter"))
-def trim(
+def _trim(
     gtm: GTMModel,
     eas_kt: Array,
     altitude_ft: Array,
@@ -163,6 +163,13 @@ def trim(
     )
 
 
+trim = partial(
+    jax.jit,
+    static_argnames=("wings_level", "max_iter"),
+    compiler_options=ONE_SHOT_COMPILER_OPTIONS,
+)(_trim)
+
+
 def trim_batch(
     gtm: GTMModel,
     eas_kt: Array,
@@ -188,9 +195,13 @@ def trim_batch(
     return _trim_batch(gtm, eas, alt, case, wings_level=wings_level, max_iter=max_iter)
 
 
-@partial(jax.jit, static_argnames=("wings_level", "max_iter"))
+@partial(
+    jax.jit,
+    static_argnames=("wings_level", "max_iter"),
+    compiler_options=ONE_SHOT_COMPILER_OPTIONS,
+)
 def _trim_batch(gtm, eas, alt, case, wings_level, max_iter):
     def one(e, a, k):
-        return trim(gtm, e, a, k, wings_level=wings_level, max_iter=max_iter)
+        return _trim(gtm, e, a, k, wings_level=wings_level, max_iter=max_iter)
 
     return jax.vmap(one)(eas, alt, case)
