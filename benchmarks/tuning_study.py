@@ -2,18 +2,21 @@
 (ln Gamma, ln R) for the hybrid RLS law on the damaged GTM, under a minimum predicted delay
 margin.
 
-For each case: a 32 x 32 grid over the box (evenly spaced in the tuner's coordinates; forward
-runs, batched 256 at a time), its best feasible point (status ok, predicted pitch delay margin
-at the plant input >= the limit); the tuner from two starts (one batch) and its best feasible
-point; both checked by the analysis and by simulation (delay bisection of
-``studies.prediction``); costs in forward runs, a gradient counted as its measured cost (the
-wall time of one batched gradient call per point over that of a forward run at the grid's
-batch size, both compiled). Also the horizon dependence of the unconstrained optimum (item 6):
-Gamma scans at 10 s and 20 s.
+For each case: brute-force grids over the box (32 x 32 and 48 x 48 by default, evenly spaced
+in the tuner's coordinates; forward runs batched 256 at a time) and their best feasible points
+(status ok, predicted pitch delay margin at the plant input >= the limit); the tuners
+(``METHODS``: the trust-region SQP with a forward scan choosing its starts, and the previous
+augmented Lagrangian with Adam) and their best feasible points; everything checked by the
+analysis and by simulation (delay bisection of ``studies.prediction``). Costs in forward runs:
+a gradient point counted as its measured cost (seconds per point of the batched gradient call
+at the tuner's batch over seconds per run of a forward batch of 256, both compiled, measured in
+the same process), a scan run as a forward run at the scan's batch over one at 256. Every
+evaluation counts, rejected trials included; compilation is excluded for both sides. Also the
+horizon dependence of the unconstrained optimum (item 6): Gamma scans at 10 s and 20 s.
 
 ``nice python benchmarks/tuning_study.py [--quick]`` writes docs/figures/tuning_study.json,
-out/tuning_{direct,hybrid}.tune.h5 (with the grid as the objective map) and
-docs/figures/tuning_{direct,hybrid}.png.
+out/tuning_{direct,hybrid}_{sqp,al}.tune.h5 (with the finest grid as the objective map) and
+docs/figures/tuning_{direct,hybrid}.png (the first method's paths).
 """
 
 from __future__ import annotations
@@ -42,13 +45,11 @@ direct = true
 indirect = "none"
 [tune]
 steps = {steps}
-learning_rate = 0.06
-penalty = 10.0
-multiplier_every = 3
 check_iterations = 6
+{method}
 [tune.parameters]
-gamma = {{bounds = [10.0, 3e4], coords = "log", start = [30.0, 1e4]}}
-mu = {{bounds = [0.0, 0.5], coords = "linear", start = [0.4, 0.05]}}
+gamma = {{bounds = [10.0, 3e4], coords = "log"{start_gamma}}}
+mu = {{bounds = [0.0, 0.5], coords = "linear"{start_2}}}
 [tune.constraints]
 min_delay_margin_s = {dm}
 """,
@@ -59,47 +60,71 @@ direct = true
 indirect = "rls"
 [tune]
 steps = {steps}
-learning_rate = 0.06
-penalty = 10.0
-multiplier_every = 3
 check_iterations = 6
+{method}
 [tune.parameters]
-gamma = {{bounds = [10.0, 3e4], coords = "log", start = [30.0, 1e4]}}
-r = {{bounds = [0.1, 1e4], coords = "log", start = [1e3, 1.0]}}
+gamma = {{bounds = [10.0, 3e4], coords = "log"{start_gamma}}}
+r = {{bounds = [0.1, 1e4], coords = "log"{start_2}}}
 [tune.constraints]
 min_delay_margin_s = {dm}
 """,
 }
 
 
-def spec_text(case, T, steps, dm):
+# The tuners compared. "sqp" (this study's method; its settings are the spec defaults of
+# tuning/spec.py plus the scan, the stopping rule and the verification below): a 6 x 6 forward
+# scan chooses 2 starts, trust-region SQP onto the linearised constraint, stop when converged
+# (or after 3 iterations without a 0.1% improvement of the best feasible J); then up to 3
+# checks of the answer by one run at the constraint's delay, each failure tightening the
+# predicted margin's limit by 5% (verify was added after the first run of this study found the
+# converged direct answer, on the predicted boundary, unstable at 0.05 s in simulation).
+# "al": the previous run's augmented Lagrangian with Adam (docs/tuning.md's first table).
+METHODS = {
+    "sqp": ('method = "sqp"\nscan = 6\npatience = 3\ntol = 1e-3\nverify = 3', None),
+    "al": ("learning_rate = 0.06\npenalty = 10.0\nmultiplier_every = 3",
+           {"direct": ([30.0, 1e4], [0.4, 0.05]), "hybrid": ([30.0, 1e4], [1e3, 1.0])}),
+}  # fmt: skip
+
+
+def spec_text(case, T, steps, dm, method="sqp"):
     common = COMMON.format(base=ROOT / "configs" / "gtm_damaged_wing.toml", T=T)
-    return CASES[case].format(common=common, steps=steps, dm=dm)
+    block, starts = METHODS[method]
+    sg = s2 = ""
+    if starts is not None:
+        a, b = starts[case]
+        sg, s2 = f", start = {a}", f", start = {b}"
+    return CASES[case].format(common=common, steps=steps, dm=dm, method=block,
+                              start_gamma=sg, start_2=s2)  # fmt: skip
 
 
-def measured_ratio(spec, n_points, n_fwd=256):
-    """Seconds per point of a batched gradient call (n_points) over seconds per forward run
-    (batch n_fwd), both after compilation (the best of 3)."""
+def measured_costs(spec, n_points, batches, n_fwd=256):
+    """Seconds per point of the batched gradient call at ``n_points`` and seconds per run of a
+    forward batch at each size in ``batches`` and at ``n_fwd`` (the grid's), all compiled, the
+    best of 3, in one process: the ratios are what the cost accounting uses."""
     import jax
     import jax.numpy as jnp
 
-    from hafc_jax.closed_loop import default_params, simulate_batch, stack_params
+    from hafc_jax.closed_loop import default_params, simulate_batch, stack_params, structure
     from hafc_jax.tuning.gradient import gradient_function
-    from hafc_jax.tuning.tuner import _run_batch, config_of, start_points
+    from hafc_jax.tuning.tuner import _run_batch, bounds_in_coords, config_of
 
     cfg = config_of(spec)
-    from hafc_jax.closed_loop import structure
-
     fn = gradient_function(structure(cfg), spec.names, spec.coords, spec.quantities(),
                            spec.objective(), spec.tune.mode, True)  # fmt: skip
-    x = jnp.asarray(np.resize(start_points(spec), (n_points, len(spec.names))))
+    lo, hi = bounds_in_coords(spec)
+    x = jnp.asarray(np.linspace(lo + 0.3 * (hi - lo), lo + 0.6 * (hi - lo), n_points))
     run, tables, vectors, cn = _run_batch(spec, cfg, n_points)
     jax.block_until_ready(fn(x, run, tables, vectors, cn))
     tg = min(_timed(lambda: fn(x, run, tables, vectors, cn)) for _ in range(3)) / n_points
-    b = stack_params([default_params(cfg)] * n_fwd)
-    jax.block_until_ready(simulate_batch(cfg, b))
-    tf = min(_timed(lambda: simulate_batch(cfg, b)) for _ in range(3)) / n_fwd
-    return tg / tf, tg, tf
+    fwd = {}
+    for nb in sorted({*batches, n_fwd}):
+        b = stack_params([default_params(cfg)] * nb)
+        jax.block_until_ready(simulate_batch(cfg, b))
+        fwd[nb] = min(_timed(lambda b=b: simulate_batch(cfg, b)) for _ in range(3)) / nb
+    return {"gradient_s_per_point": tg, "gradient_batch": n_points,
+            "forward_s_per_run": {str(k): v for k, v in fwd.items()},
+            "gradient_over_forward": tg / fwd[n_fwd],
+            "forward_over_forward": {str(k): v / fwd[n_fwd] for k, v in fwd.items()}}  # fmt: skip
 
 
 def _timed(f):
@@ -110,72 +135,105 @@ def _timed(f):
     return time.perf_counter() - t
 
 
-def run_case(case, T, steps, dm, n_grid, out_dir):
-    from hafc_jax.io.tune_store import TuneWriter, read_tune
-    from hafc_jax.plotting import save
-    from hafc_jax.plotting.tuning import tune_figure
-    from hafc_jax.tuning.spec import parse_tune_spec
-    from hafc_jax.tuning.tuner import check, objective_map, tune
-
-    spec = parse_tune_spec(spec_text(case, T, steps, dm))
-    t0 = time.perf_counter()
-    grid = objective_map(spec, n_grid)
-    t_grid = time.perf_counter() - t0
-    J = np.where(grid["feasible"], grid["objective"], np.inf)
-    i, j = np.unravel_index(np.argmin(J), J.shape)
+def _grid_best(spec, grid):
     from hafc_jax.tuning.gradient import to_params
 
     def point(ii, jj):
         p = np.asarray(to_params(np.array([grid["x"][ii], grid["y"][jj]]), spec.coords))
         return dict(zip(spec.names, map(float, p), strict=True))
 
-    grid_best = {"params": point(i, j), "objective": float(J[i, j]),
-                 "delay_margin_s": float(grid["delay_margin_s"][i, j])}  # fmt: skip
+    J = np.where(grid["feasible"], grid["objective"], np.inf)
+    i, j = np.unravel_index(np.argmin(J), J.shape)
     ok = grid["status"] == 0
     Jo = np.where(ok, grid["objective"], np.inf)
     iu, ju = np.unravel_index(np.argmin(Jo), Jo.shape)
-    grid_unconstrained = {"params": point(iu, ju), "objective": float(Jo[iu, ju]),
-                          "delay_margin_s": float(grid["delay_margin_s"][iu, ju]),
-                          "hf_fraction": float(grid["hf_fraction"][iu, ju])
-                          if "hf_fraction" in grid else None}  # fmt: skip
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / f"tuning_{case}.tune.h5"
-    t0 = time.perf_counter()
-    with TuneWriter(path, spec, overwrite=True) as w:
-        res = tune(spec, store=w, progress=False)
-        t_tune = time.perf_counter() - t0
-        w.write_json("best", res["best"])
-        w.write_map(grid)
-        best = res["best"]
-        chk = check(spec, best["params"]) if best else None
-        chk_grid = check(spec, grid_best["params"])
-        w.write_json("check", chk)
-    ratio, tg, tf = measured_ratio(spec, res["starts"])
-    n_grads = res["calls"] * res["starts"]
-    fig = tune_figure(read_tune(path), f"{case}: tuner vs {n_grid}x{n_grid} grid, T = {T:g} s")
-    save(fig, ROOT / "docs" / "figures" / f"tuning_{case}.png")
-    hist = res["history"]
     return {
-        "case": case, "horizon_s": T, "min_delay_margin_s": dm, "spec": spec.source_toml,
-        "grid": {"n": n_grid, "runs": int(grid["runs"]), "seconds": t_grid,
-                 "best_feasible": grid_best, "check": chk_grid,
-                 "best_unconstrained": grid_unconstrained,
-                 "diverged_fraction": float(np.mean(grid["status"] != 0))},
-        "tuner": {"best": best, "check": chk, "iterations": res["calls"],
-                  "starts": res["starts"], "gradient_evaluations": n_grads,
-                  "seconds_incl_compile": t_tune,
-                  "diverged_iterates": int(np.sum(hist["status"] != 0)),
-                  "objective_path": hist["objective"].tolist(),
-                  "params_path": hist["params"].tolist()},
-        "cost": {"gradient_over_forward": ratio, "gradient_s_per_point": tg,
-                 "forward_s_per_run": tf, "tuner_forward_equivalents": n_grads * ratio,
-                 "grid_forward_runs": int(grid["runs"]),
-                 "fraction_of_grid": n_grads * ratio / grid["runs"],
-                 "fraction_of_32x32": n_grads * ratio / 1024,
-                 "tuner_wall_s_excl_compile": float(hist["seconds"][-1])},
-        "tuner_over_grid_objective": (best["objective"] / grid_best["objective"]) if best
-        else None,
+        "best_feasible": {"params": point(i, j), "objective": float(J[i, j]),
+                          "delay_margin_s": float(grid["delay_margin_s"][i, j])},
+        "best_unconstrained": {"params": point(iu, ju), "objective": float(Jo[iu, ju]),
+                               "delay_margin_s": float(grid["delay_margin_s"][iu, ju])},
+        "diverged_fraction": float(np.mean(grid["status"] != 0)),
     }  # fmt: skip
+
+
+def run_case(case, T, steps, dm, grids, out_dir, methods=("sqp", "al")):
+    from hafc_jax.io.tune_store import TuneWriter, read_tune
+    from hafc_jax.plotting import save
+    from hafc_jax.plotting.tuning import tune_figure
+    from hafc_jax.tuning.spec import parse_tune_spec
+    from hafc_jax.tuning.tuner import check, objective_map, tune
+
+    specs = {m: parse_tune_spec(spec_text(case, T, steps, dm, m)) for m in methods}
+    spec0 = specs[methods[0]]
+    out = {"case": case, "horizon_s": T, "min_delay_margin_s": dm, "grids": {}, "tuners": {}}
+    maps = {}
+    for n in grids:
+        t0 = time.perf_counter()
+        maps[n] = objective_map(spec0, n)
+        g = _grid_best(spec0, maps[n])
+        g.update(n=n, runs=int(maps[n]["runs"]), seconds=time.perf_counter() - t0)
+        out["grids"][str(n)] = g
+    finest = max(grids)
+    g_fine = out["grids"][str(finest)]
+    g_fine["check"] = check(spec0, g_fine["best_feasible"]["params"])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    scan_sizes = [specs[m].tune.scan ** 2 for m in methods if specs[m].tune.scan] + [1]
+    for m in methods:
+        spec = specs[m]
+        path = out_dir / f"tuning_{case}_{m}.tune.h5"
+        t0 = time.perf_counter()
+        with TuneWriter(path, spec, overwrite=True) as w:
+            res = tune(spec, store=w, progress=False)
+            t_tune = time.perf_counter() - t0
+            w.write_json("best", res["best"])
+            w.write_map(maps[finest])
+            best = res["best"]
+            chk = check(spec, best["params"]) if best else None
+            w.write_json("check", chk)
+        hist = res["history"]
+        scan = res["scan"]
+        out["tuners"][m] = {
+            "spec": spec.source_toml, "best": best, "check": chk, "iterations": res["calls"],
+            "starts": res["starts"], "gradient_evaluations": res["calls"] * res["starts"],
+            "scan_runs": scan["runs"] if scan else 0,
+            "verify_runs": res["verify_runs"], "verify_rounds": res["verify_rounds"],
+            "limits": res["limits"],
+            "scan_chosen": ([np.asarray(scan["points"])[i].tolist() for i in scan["chosen"]]
+                            if scan else None),
+            "seconds_incl_compile": t_tune,
+            "diverged_iterates": int(np.sum(hist["status"] != 0)),
+            "objective_path": hist["objective"].tolist(),
+            "params_path": hist["params"].tolist(),
+            "feasible_path": hist["feasible"].astype(int).tolist(),
+            "best_iteration": best["iteration"] if best else None,
+        }  # fmt: skip
+        if m == methods[0]:
+            title = f"{case}: {m} tuner vs {finest}x{finest} grid, T = {T:g} s"
+            save(tune_figure(read_tune(path), title),
+                 ROOT / "docs" / "figures" / f"tuning_{case}.png")  # fmt: skip
+    n_starts = {out["tuners"][m]["starts"] for m in methods}
+    assert len(n_starts) == 1, "the cost accounting assumes one batch size"
+    cost = measured_costs(spec0, n_starts.pop(), scan_sizes)
+    out["cost"] = cost
+    for tr in out["tuners"].values():
+        fwd_eq = tr["gradient_evaluations"] * cost["gradient_over_forward"]
+        if tr["scan_runs"]:
+            fwd_eq += tr["scan_runs"] * cost["forward_over_forward"][str(tr["scan_runs"])]
+        fwd_eq += tr["verify_runs"] * cost["forward_over_forward"]["1"]  # batch-1 runs
+        tr["forward_equivalents"] = fwd_eq
+        if tr["best"]:
+            it = tr["best_iteration"] + 1
+            tr["forward_equivalents_to_best"] = fwd_eq * it / tr["iterations"]
+        tr["vs_grid"] = {}
+        for n, g in out["grids"].items():
+            ref = g["best_feasible"]["objective"]
+            tr["vs_grid"][n] = {
+                "objective_ratio": tr["best"]["objective"] / ref if tr["best"] else None,
+                "cost_fraction": fwd_eq / g["runs"],
+                "within_2pct": bool(tr["best"] and tr["best"]["objective"] <= 1.02 * ref),
+                "at_most_a_fifth": bool(fwd_eq <= g["runs"] / 5),
+            }  # fmt: skip
+    return out
 
 
 def horizon_scan(n=48):
@@ -204,29 +262,40 @@ def main(argv=None):
 
     hafc_jax.enable_x64()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="8 x 8 grid, 4 s, 5 steps (a check)")
+    ap.add_argument("--quick", action="store_true", help="8 x 8 grid, 5 s, 5 steps (a check)")
     ap.add_argument("--horizon", type=float, default=10.0)
     ap.add_argument("--steps", type=int, default=25)
-    ap.add_argument("--grid", type=int, default=32)
+    ap.add_argument("--grids", default="32,48", help="grid sizes (the finest is the map)")
     ap.add_argument("--dm", type=float, default=0.05, help="min predicted delay margin, s")
     ap.add_argument("--cases", default="direct,hybrid")
+    ap.add_argument("--methods", default="sqp,al")
     ap.add_argument("--skip-horizon", action="store_true", help="no 10 s / 20 s Gamma scan")
     ap.add_argument("--out", default=str(ROOT / "docs" / "figures" / "tuning_study.json"))
     args = ap.parse_args(argv)
-    T, steps, n = (5.0, 5, 8) if args.quick else (args.horizon, args.steps, args.grid)
-    res = {"cases": {}}
+    grids = [int(g) for g in args.grids.split(",")]
+    T, steps = (5.0, 5) if args.quick else (args.horizon, args.steps)
+    if args.quick:
+        grids = [8]
+    import os
+
+    res = {"load_before": os.getloadavg(), "cases": {}}
+    t0 = time.perf_counter()
     for case in args.cases.split(","):
-        r = run_case(case, T, steps, args.dm, n, ROOT / "out")
+        r = run_case(case, T, steps, args.dm, grids, ROOT / "out", tuple(args.methods.split(",")))
         res["cases"][case] = r
-        print(json.dumps({k: r[k] for k in ("grid", "cost", "tuner_over_grid_objective")},
-                         indent=1, default=float))  # fmt: skip
-        print(json.dumps({"tuner_best": r["tuner"]["best"], "check": r["tuner"]["check"]},
-                         default=float))  # fmt: skip
+        summary = {m: {"best": tr["best"], "vs_grid": tr["vs_grid"],
+                       "forward_equivalents": tr["forward_equivalents"],
+                       "iterations": tr["iterations"], "check": tr["check"]}
+                   for m, tr in r["tuners"].items()}  # fmt: skip
+        print(json.dumps({"case": case, "grids": r["grids"], "cost": r["cost"],
+                          "tuners": summary}, indent=1, default=float))  # fmt: skip
     if not (args.quick or args.skip_horizon):
         res["horizon"] = horizon_scan()
         print(json.dumps({k: {kk: v[kk] for kk in ("best_gamma", "best_objective",
                                                   "first_diverged_gamma")}
                           for k, v in res["horizon"].items()}))  # fmt: skip
+    res["load_after"] = os.getloadavg()
+    res["seconds"] = time.perf_counter() - t0
     Path(args.out).write_text(json.dumps(res, indent=1, default=float))
 
 

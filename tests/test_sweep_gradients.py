@@ -47,7 +47,11 @@ def _read(path):
 
 
 def test_stored_gradient_is_the_central_difference_of_forward_runs(swept):
-    from hafc_jax.closed_loop import default_params, load_config, simulate
+    """The reference: forward runs (``simulate_batch``, the closed loop's batched ``simulate``,
+    at the sweep's batch of 4 so nothing new compiles), not the gradient function."""
+    import json
+
+    from hafc_jax.closed_loop import default_params, load_config, simulate_batch, stack_params
     from hafc_jax.tuning.objective import Objective, objective_value
 
     d, _, out = swept
@@ -56,22 +60,34 @@ def test_stored_gradient_is_the_central_difference_of_forward_runs(swept):
     assert attrs["gradients"] == '["gamma", "mu"]'
     cfg = load_config(d / "tiny.toml")
     obj = Objective()  # the default the sweep documents (attrs objective_json)
-    import json
+    assert json.loads(attrs["objective_json"]) == dataclasses.asdict(obj) | {
+        "ise_weights": list(obj.ise_weights)
+    }
 
-    assert json.loads(attrs["objective_json"]) == json.loads(json.dumps(dataclasses.asdict(obj)))
-
-    def J(gamma, mu):
-        m = simulate(cfg, default_params(cfg, gamma=gamma, mu=mu)).metrics
-        return float(objective_value(obj, m, cfg.duration_s))
+    def J(points):  # [(gamma, mu), ...] -> objective of each, forward runs in batches of 4
+        out = []
+        for a in range(0, len(points), 4):
+            chunk = points[a : a + 4]
+            chunk = chunk + [chunk[-1]] * (4 - len(chunk))
+            ps = stack_params([default_params(cfg, gamma=g, mu=m) for g, m in chunk])
+            m = simulate_batch(cfg, ps).metrics
+            out += list(np.asarray(objective_value(obj, m, cfg.duration_s)))
+        return np.array(out[: len(points)])
 
     h = 1e-4  # in ln p: truncation ~h^2, rounding ~1e-16/h, both far below 1e-5
-    for row in (0, 3):  # two corners of the 2 x 2 grid
+    rows = (0, 3)  # two corners of the 2 x 2 grid
+    pts = []
+    for row in rows:
         g, mu = float(data["param_gamma"][row]), float(data["param_mu"][row])
-        np.testing.assert_allclose(data["objective"][row], J(g, mu), rtol=1e-9)
-        fd_g = (J(g * np.exp(h), mu) - J(g * np.exp(-h), mu)) / (2 * h)
-        fd_mu = (J(g, mu * np.exp(h)) - J(g, mu * np.exp(-h))) / (2 * h)
-        assert abs(fd_g) > 1e-3 * data["objective"][row]  # derivatives that mean something
-        assert abs(fd_mu) > 1e-6 * data["objective"][row]
+        e, f = np.exp(h), np.exp(-h)
+        pts += [(g, mu), (g * e, mu), (g * f, mu), (g, mu * e), (g, mu * f)]
+    v = J(pts).reshape(len(rows), 5)
+    for k, row in enumerate(rows):
+        j0, jg_p, jg_m, jm_p, jm_m = v[k]
+        np.testing.assert_allclose(data["objective"][row], j0, rtol=1e-9)
+        fd_g, fd_mu = (jg_p - jg_m) / (2 * h), (jm_p - jm_m) / (2 * h)
+        assert abs(fd_g) > 1e-3 * j0  # derivatives that mean something
+        assert abs(fd_mu) > 1e-6 * j0
         np.testing.assert_allclose(data["dobjective_dln_gamma"][row], fd_g, rtol=1e-5)
         np.testing.assert_allclose(data["dobjective_dln_mu"][row], fd_mu, rtol=1e-5)
 

@@ -78,15 +78,18 @@ def test_batched_values_equal_simulate(law_batch):
 
 def test_reverse_mode_equals_forward():
     """Reverse mode (jacrev, checkpointed scan) = forward mode (jacfwd), on the linear plant
-    (cheap to compile), single point against a batch of two."""
+    (cheap to compile), single point against row 0 of a batch of two. The forward function is
+    the one `hafc grad` and `hafc tune` compile for tests/test_tuning_objective.py's spec (same
+    structure, names, coordinates, quantities, batch): one compile for the three tests."""
     cfg = load_config("configs/linear_damaged_wing.toml", SHORT)
     point, coords = {"gamma": 1e3, "mu": 0.05}, {"mu": "linear"}
     rev = evaluate(cfg, point, coords=coords, mode="reverse")
     fwd = evaluate(cfg, {k: np.array([v, 2 * v]) for k, v in point.items()}, coords=coords,
-                   mode="forward")  # fmt: skip
+                   quantities=("objective", "delay_margin_s"))  # fmt: skip
     assert (rev.mode, fwd.mode) == ("reverse", "forward")
-    np.testing.assert_allclose(np.asarray(rev.values), np.asarray(fwd.values[0]), rtol=1e-12)
-    np.testing.assert_allclose(np.asarray(rev.jacobian), np.asarray(fwd.jacobian[0]), rtol=1e-9)
+    np.testing.assert_allclose(np.asarray(rev.values), np.asarray(fwd.values[0, :1]), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(rev.jacobian), np.asarray(fwd.jacobian[0, :1]),
+                               rtol=1e-9)  # fmt: skip
     assert np.all(np.abs(np.asarray(rev.jacobian)) > 0)
 
 

@@ -44,6 +44,7 @@ doublet_start_s = 0.2
 doublet_half_period_s = 0.5
 pe_window_s = [0.2, 1.5]
 [tune]
+method = "augmented_lagrangian"
 steps = 3
 learning_rate = 0.1
 check_iterations = 0
@@ -114,3 +115,52 @@ def test_hafc_grad_json(linear_spec_path, capsys):
     pt = res["points"][0]
     assert set(pt["gradient"]) == {"objective", "delay_margin_s"}
     assert set(pt["gradient"]["objective"]) == {"d/dln gamma", "d/dmu"}
+
+
+def test_sqp_lands_on_the_active_constraint_at_a_kkt_point(linear_spec_path, tmp_path):
+    """The SQP tuner (the default method) from the same two starts: its best feasible point
+    lies on the delay-margin constraint (predicted margin within 1% above the limit) and is a
+    KKT point there: the objective's gradient is parallel to the margin's, both by central
+    differences of forward runs analysed by the NumPy path (``grid_values``), not by the
+    gradient function the tuner used. The verification run at the constraint's delay agrees
+    """
+    from hafc_jax.tuning.spec import load_tune_spec
+    from hafc_jax.tuning.tuner import check, grid_values, tune
+
+    text = linear_spec_path.read_text().replace('method = "augmented_lagrangian"\n', "")
+    text = text.replace("steps = 3", "steps = 12").replace(
+        "[0.0, 0.05], coords", "[0.0, 0.5], coords"
+    )
+    p = tmp_path / "sqp.toml"
+    p.write_text(text)
+    spec = load_tune_spec(p)
+    assert spec.tune.method == "sqp"
+    res = tune(spec, progress=False)
+    best = res["best"]
+    it = res["history"]
+    assert it["x"].shape[0] <= 13 and it["x"].shape[1:] == (2, 2)
+    assert np.all((it["params"][..., 1] >= 0.0) & (it["params"][..., 1] <= 0.5))
+    dm = best["quantities"]["delay_margin_s"]
+    assert res["limits"]["min_delay_margin_s"] <= dm <= 1.01 * res["limits"]["min_delay_margin_s"]
+    # KKT: grad J parallel to grad DM, by central differences (ln gamma, mu) of forward runs
+    g0, mu0 = best["params"]["gamma"], best["params"]["mu"]
+    h = 1e-4
+    pts = {"gamma": np.array([g0 * np.exp(h), g0 * np.exp(-h), g0, g0]),
+           "mu": np.array([mu0, mu0, mu0 + h, mu0 - h])}  # fmt: skip
+    r = grid_values(spec, pts, chunk=1)  # batch 1: the compile check() uses, shared
+    dj = np.array([r["objective"][0] - r["objective"][1], r["objective"][2] - r["objective"][3]])
+    dd = np.array([r["delay_margin_s"][0] - r["delay_margin_s"][1],
+                   r["delay_margin_s"][2] - r["delay_margin_s"][3]])  # fmt: skip
+    nu = dj[0] / dd[0]  # from the ln gamma component of grad J = nu grad DM
+    assert nu > 0  # J rises where the margin does: the constraint is what holds the answer
+    # first-order optimality on the constraint: in box units (the whole box = 1) the gradient
+    # of ln J is normal to the margin's level set to within 1% of its length (the broken stop
+    # of a first version stopped at 3.6%)
+    width = np.array([np.log(1e4 / 10.0), 0.5])
+    gj = dj / (2 * h) * width / best["objective"]
+    gd = dd / (2 * h) * width
+    tangent = np.array([-gd[1], gd[0]]) / np.linalg.norm(gd)
+    assert abs(gj @ tangent) < 1e-2 * np.linalg.norm(gj), (gj, gd, best)
+    chk = check(spec, best["params"], iterations=0)  # the NumPy analysis of a fresh run
+    assert chk["feasible_by_analysis"]
+    assert chk["delay_margin_s"] == pytest.approx(dm, rel=1e-9)

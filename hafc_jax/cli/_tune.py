@@ -1,7 +1,7 @@
 """``hafc tune SPEC.toml -o OUT.h5``: choose learning rates under stability-margin constraints.
 
-optax over the spec's parameters (log coordinates, bounds), several starts as one batch,
-constraints by augmented Lagrangian (docs/tuning.md); every iterate streamed to OUT.h5 with a
+The spec's parameters (log coordinates, bounds), several starts as one batch, constraints by a
+trust-region SQP (default) or optax on an augmented Lagrangian (docs/tuning.md); every iterate streamed to OUT.h5 with a
 progress bar; the best feasible point is checked by the analysis and by simulation.
 """
 
@@ -13,7 +13,7 @@ import json
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "tune",
-        help="tune learning rates with optax under margin constraints",
+        help="tune learning rates under margin constraints (SQP or optax)",
         description="Minimise a tune spec's objective over its parameters subject to its "
         "constraints (min predicted delay / phase margin, max HF fraction), streaming the "
         "iterates to HDF5 (docs/tuning.md).",

@@ -9,7 +9,8 @@
     duration_s = 10.0
 
     [tune]
-    optimizer = "adam"              # any optax optimiser by name (adam, sgd, adamw, lion, ...)
+    optimizer = "adam"              # optax methods: any optax optimiser by name (adam, sgd,
+                                    # adamw, lion, ...)
     learning_rate = 0.05            # a fraction of the box (in the coordinates) per step
     schedule = "cosine"             # or "constant": cosine decay to final_fraction * rate
     final_fraction = 0.1
@@ -20,9 +21,26 @@
     tol = 1e-3
     starts = 2                      # random starts in the box (seed), or give `start` lists
     seed = 0
-    method = "augmented_lagrangian" # or "penalty" (quadratic, no multipliers)
-    penalty = 10.0                  # rho, on constraints normalised to their limits
+    method = "sqp"                  # trust-region SQP: projection onto the linearised
+                                    # constraints, BFGS (tuning/sqp.py; the optax keys unused),
+                                    # or "augmented_lagrangian" / "penalty" (optax, tuner.py)
+    penalty = 10.0                  # rho, on constraints normalised to their limits (sqp:
+                                    # the initial weight of its exact-penalty merit)
     multiplier_every = 3            # augmented Lagrangian: multiplier update period (steps)
+    trust_radius = 0.1              # sqp: initial trust radius (a fraction of the box)
+    trust_max = 0.3                 # sqp: largest trust radius
+    trust_min = 1e-3                # sqp: a start is converged below this radius
+    backoff = 1e-3                  # sqp: aim at g = -backoff (normalised) inside each
+                                    # linearised constraint
+    verify = 0                      # > 0: with min_delay_margin_s, check the converged best by
+                                    # one run with that pure delay (studies.prediction's
+                                    # divergence test); if it is not stable, raise the
+                                    # predicted margin's limit by verify_step and go on;
+                                    # at most this many checks
+    verify_step = 0.05              # relative tightening per failed check
+    scan = 0                        # > 0: initial design, scan^n forward runs (one batch) at
+                                    # the cell centres of the box choose the starts (instead
+                                    # of `start` lists / random starts)
     log_objective = true            # descend ln J (J spans decades)
     mode = "auto"                   # gradient mode: auto | forward | reverse
     map = 0                         # > 0: an n x n objective map (2 parameters) for the plot
@@ -86,9 +104,16 @@ class TuneTable(_Frozen):
     tol: float = 1e-3
     starts: int = 2
     seed: int = 0
-    method: Literal["augmented_lagrangian", "penalty"] = "augmented_lagrangian"
+    method: Literal["sqp", "augmented_lagrangian", "penalty"] = "sqp"
     penalty: float = 10.0
     multiplier_every: int = 3
+    trust_radius: float = 0.1
+    trust_max: float = 0.3
+    trust_min: float = 1e-3
+    backoff: float = 1e-3
+    verify: int = 0
+    verify_step: float = 0.05
+    scan: int = 0
     log_objective: bool = True
     mode: Literal["auto", "forward", "reverse"] = "auto"
     map: int = 0
@@ -161,6 +186,16 @@ def _check(spec: TuneSpec) -> TuneSpec:
         raise TuneSpecError("[tune.parameters]: every start list must have the same length")
     if t.steps < 1 or t.starts < 1 or t.multiplier_every < 1:
         raise TuneSpecError("steps, starts and multiplier_every must be >= 1")
+    if not 0 < t.trust_min <= t.trust_radius <= t.trust_max <= 1 or t.backoff < 0:
+        raise TuneSpecError("need 0 < trust_min <= trust_radius <= trust_max <= 1, backoff >= 0")
+    if t.verify < 0 or not t.verify_step > 0:
+        raise TuneSpecError("verify must be >= 0 and verify_step > 0")
+    if t.scan < 0 or t.scan ** len(t.parameters) > 4096:
+        raise TuneSpecError(f"scan must be >= 0 with scan^n <= 4096 points, got {t.scan}")
+    if t.scan and n_starts:
+        raise TuneSpecError("give either start lists or scan (which chooses the starts)")
+    if t.scan and t.starts > t.scan ** len(t.parameters):
+        raise TuneSpecError(f"scan = {t.scan} has fewer points than starts = {t.starts}")
     import optax
 
     if not callable(getattr(optax, t.optimizer, None)):

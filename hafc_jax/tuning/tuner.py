@@ -1,12 +1,20 @@
-"""``tune``: optax over chosen run parameters in log/linear coordinates with bounds, several
-starts as one batch, constraints by augmented Lagrangian (or quadratic penalty).
+"""``tune``: chosen run parameters in log/linear coordinates with bounds, several starts as one
+batch, constraints by a trust-region SQP (``method = "sqp"``, the default: ``sqp.py``), or optax
+on an augmented Lagrangian (or a quadratic penalty).
+
+- ``scan = m`` (optional): an initial design of ``m^n`` forward runs, one batch, chooses the
+  starts (``scan_starts``); its cost is that of ``m^n`` forward runs.
+- Stopping: after ``steps``; with ``patience > 0`` when the best feasible J has not improved by
+  more than ``tol`` (relative) for ``patience`` iterations; with ``sqp`` also when every start is
+  feasible and its quadratic model predicts less than ``tol`` in ln J (or its trust radius fell
+  below ``trust_min``): converged, no further call.
 
 Per iteration, one batched call of the cached gradient function (``gradient.py``) gives, for
 every start, the objective J and the constrained quantities with their Jacobians. With
 ``log_objective`` the descent is on ``f = ln J``. Each constraint is normalised to its limit,
 ``g = 1 - q/limit`` (a minimum) or ``q/limit - 1`` (a maximum), feasible when ``g <= 0``.
 
-- ``augmented_lagrangian`` (default; Powell-Hestenes-Rockafellar for inequalities): the
+- ``augmented_lagrangian`` (Powell-Hestenes-Rockafellar for inequalities): the
   optimiser descends ``L = f + sum_j [ (rho/2) max(0, g_j + l_j/rho)^2 - l_j^2/(2 rho) ]``;
   every ``multiplier_every`` steps ``l_j <- max(0, l_j + rho g_j)`` per start. At a constrained
   optimum the multiplier converges and the constraint holds with equality, without rho -> inf.
@@ -85,12 +93,15 @@ def _optimizer(spec: TuneSpec):
     return opt
 
 
-def normalised_constraints(spec: TuneSpec, values: np.ndarray) -> tuple[np.ndarray, list]:
+def normalised_constraints(
+    spec: TuneSpec, values: np.ndarray, limits: dict | None = None
+) -> tuple[np.ndarray, list]:
     """``g (N, c)`` from the quantities ``values (N, k)`` (columns in ``spec.quantities()``),
-    and the index of each constraint's quantity."""
+    and the index of each constraint's quantity; ``limits``: the limits in use (default the
+    spec's; ``verify`` tightens them)."""
     qs = spec.quantities()
     g, idx = [], []
-    for name, lim in spec.tune.constraints.items():
+    for name, lim in (limits or spec.tune.constraints).items():
         q, sense = CONSTRAINTS[name]
         i = qs.index(q)
         v = values[..., i]
@@ -107,31 +118,62 @@ def _run_batch(spec: TuneSpec, cfg, n: int):
     return run, tables, vectors, cn
 
 
+def scan_starts(spec: TuneSpec) -> tuple[np.ndarray, dict]:
+    """The initial design (``[tune] scan = m``): ``m^n`` forward runs at the centres of an
+    ``m x ... x m`` partition of the box, one batch, with the spec's quantities by the NumPy
+    analysis. The ``starts`` starts alternate the lowest-objective feasible points and the
+    lowest-objective infeasible (ok) points: with the constraint active at the optimum, the
+    optimum lies between the two sides. Returns the starts ``(N, n)`` in coordinates and the
+    scan (``points`` (M, n) coordinates, ``objective``, ``feasible``, ``status``, ``runs``)."""
+    lo, hi = bounds_in_coords(spec)
+    m, n = spec.tune.scan, len(lo)
+    c = (np.arange(m) + 0.5) / m
+    u = np.stack(np.meshgrid(*([c] * n), indexing="ij"), -1).reshape(-1, n)
+    xs = lo + (hi - lo) * u
+    p = np.asarray(to_params(jnp.asarray(xs), spec.coords))
+    res = grid_values(spec, {k: p[:, i] for i, k in enumerate(spec.names)}, chunk=len(xs))
+    ok = res["status"] == 0
+    J = res["objective"]
+    feas = np.flatnonzero(res["feasible"])
+    infeas = np.flatnonzero(ok & ~res["feasible"])
+    feas, infeas = feas[np.argsort(J[feas])], infeas[np.argsort(J[infeas])]
+    order = []
+    for k in range(max(len(feas), len(infeas))):
+        order += [int(v[k]) for v in (feas, infeas) if k < len(v)]
+    order += [i for i in range(len(xs)) if i not in order]  # diverged ones last
+    idx = np.array(order[: spec.tune.starts])
+    scan = {"points": xs, "objective": J, "feasible": res["feasible"], "status": res["status"],
+            "runs": len(xs), "seconds": res["seconds"], "chosen": idx}  # fmt: skip
+    return xs[idx], scan
+
+
 def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]:
     """Run the tuner; ``store``: a ``io.tune_store.TuneWriter`` (iterates streamed to it)."""
     from tqdm import tqdm
 
     cfg = config_of(spec)
     t = spec.tune
-    x = start_points(spec)
+    scan = None
+    if t.scan:
+        x, scan = scan_starts(spec)
+    else:
+        x = start_points(spec)
     n_starts, n_par = x.shape
     lo, hi = bounds_in_coords(spec)
     s = structure_of(cfg)
     qs = spec.quantities()
     fn = gradient_function(s, spec.names, spec.coords, qs, spec.objective(), t.mode, True)
     run, tables, vectors, cn = _run_batch(spec, cfg, n_starts)
-    opt = _optimizer(spec)
-    width = hi - lo  # the optimiser works on u = (x - lo) / width in [0, 1]^n
-    state = opt.init(jnp.asarray((x - lo) / width))
+    width = hi - lo  # the optimisers work on u = (x - lo) / width in [0, 1]^n
     n_con = len(t.constraints)
-    lam = np.zeros((n_starts, n_con))
-    rho = t.penalty
-    last_ok = np.broadcast_to(lo, x.shape).copy()
     rows = []
     best_so_far, since = np.inf, 0
+    limits = dict(t.constraints)  # verify: the delay-margin limit in use, tightened on failure
     t0 = time.perf_counter()
-    bar = tqdm(range(t.steps + 1), desc=f"tune {spec.name}", unit="it", disable=not progress)
-    for it in bar:
+    bar = tqdm(total=t.steps + 1, desc=f"tune {spec.name}", unit="it", disable=not progress)
+    its = iter(range(t.steps + 1))  # shared by the rounds of ``verify``
+
+    def evaluate(x):
         vals, jac, metrics = fn(jnp.asarray(x), run, tables, vectors, cn)
         vals, jac = np.asarray(vals), np.asarray(jac)
         status = np.asarray(metrics.status)
@@ -141,15 +183,16 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
             df = dJ / np.maximum(J, 1e-300)[:, None]
         else:
             f, df = J, dJ
-        g, idx = normalised_constraints(spec, vals)
-        dg = np.stack([jac[:, i, :] * scale for i, scale in idx], 1) if n_con else None
-        g_fin = np.where(np.isfinite(g), g, -1.0)  # no crossover: an infinite margin
-        act = np.maximum(0.0, g_fin + lam / rho)
-        lagr = f + np.sum(0.5 * rho * act**2 - lam**2 / (2 * rho), axis=-1)
-        grad = df + (np.einsum("nc,ncp->np", rho * act, dg) if n_con else 0.0)
-        grad = np.where(np.isfinite(grad), grad, 0.0)
+        g, idx = normalised_constraints(spec, vals, limits)
+        dg = (np.stack([jac[:, i, :] * sc for i, sc in idx], 1) if n_con
+              else np.zeros((len(x), 0, n_par)))  # fmt: skip
+        return vals, status, f, df, g, dg
+
+    def record(it, x, vals, status, g, lagr, grad, lam):
+        nonlocal best_so_far, since
         ok = status == 0
         feasible = ok & np.all(g <= 0, axis=-1)
+        J = vals[:, 0]
         row = dict(
             iteration=it, x=x.copy(), params=np.asarray(to_params(jnp.asarray(x), spec.coords)),
             objective=J, quantities=vals, violation=g, lagrangian=lagr,
@@ -159,13 +202,91 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         rows.append(row)
         if store is not None:
             store.append(row)
+        bar.update(1)
         best_j = np.min(np.where(feasible, J, np.inf))
         bar.set_postfix(best=f"{best_j:.4g}", feasible=int(feasible.sum()))
         if best_j < best_so_far * (1.0 - t.tol):
             best_so_far, since = best_j, 0
         elif np.isfinite(best_so_far):  # counted once there is a feasible point
             since += 1
-        if it == t.steps or (t.patience and since >= t.patience):
+        return it == t.steps or bool(t.patience and since >= t.patience)
+
+    verify_runs, rounds = 0, []
+    st = None
+    if t.method == "sqp":
+        x, st = _sqp(t, evaluate, record, x, lo, width, its)
+    else:
+        x = _optax(spec, evaluate, record, x, lo, hi, width, its)
+    key = "min_delay_margin_s"
+    while t.verify and key in limits:
+        hist = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+        best = best_feasible(spec, hist, limits)
+        if best is None:
+            break
+        stable = stable_at_delay(spec, best["params"], t.constraints[key])
+        verify_runs += 1
+        rounds.append({"limit": limits[key], "params": best["params"], "stable": stable,
+                       "iteration": len(rows)})  # fmt: skip
+        if stable or len(rounds) >= t.verify or len(rows) >= t.steps + 1:
+            break  # verified, or out of checks / steps: reported as it is
+        # the prediction was optimistic here: tighten the predicted margin's limit, go on
+        ratio = 1.0 / (1.0 + t.verify_step)
+        limits[key] /= ratio
+        best_so_far, since = np.inf, 0
+        if t.method == "sqp":
+            st.rescale(list(limits).index(key), ratio, t.trust_radius)
+            x, st = _sqp(t, evaluate, record, x, lo, width, its, st)
+        else:
+            x = _optax(spec, evaluate, record, x, lo, hi, width, its)
+    bar.close()
+    hist = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+    best = best_feasible(spec, hist, limits)
+    if best is not None and rounds:
+        best["verified_stable_at_min_delay"] = bool(
+            rounds[-1]["stable"] and rounds[-1]["params"] == best["params"]
+        )
+    return {"history": hist, "best": best, "calls": len(rows), "starts": n_starts,
+            "scan": scan, "limits": limits, "verify_runs": verify_runs,
+            "verify_rounds": rounds}  # fmt: skip
+
+
+def stable_at_delay(spec: TuneSpec, params: dict[str, float], delay_s: float) -> bool:
+    """One forward run of ``params`` with the pure delay ``delay_s`` at the plant input: does
+    it stay stable (``studies.prediction.diverged``: ok status, the rate error's oscillation
+    not growing)? The simulated side of the delay-margin constraint."""
+    from ..closed_loop import ConfigError
+    from ..studies.prediction import diverged, doublet_end
+
+    over = {"save_every": 1, **{k: float(v) for k, v in params.items()}}
+    cfg = config_of(spec, over)
+    if cfg.duration_s < doublet_end(cfg) + 4.5:  # the divergence test's two windows
+        raise ConfigError(
+            f"the check by simulation needs duration_s >= doublet end + 4.5 s "
+            f"({doublet_end(cfg) + 4.5:g} s), got {cfg.duration_s:g} s"
+        )
+    traj = simulate_batch(cfg, stack_params([default_params(cfg, delay_s=delay_s)]))
+    return bool(~diverged(cfg, traj)[0])
+
+
+def _optax(spec, evaluate, record, x, lo, hi, width, its):
+    """The optax descent on the augmented Lagrangian (or the penalty) (module docstring)."""
+    t = spec.tune
+    n_starts = x.shape[0]
+    n_con = len(t.constraints)
+    opt = _optimizer(spec)
+    state = opt.init(jnp.asarray((x - lo) / width))
+    lam = np.zeros((n_starts, n_con))
+    rho = t.penalty
+    last_ok = np.broadcast_to(lo, x.shape).copy()
+    for it in its:
+        vals, status, f, df, g, dg = evaluate(x)
+        g_fin = np.where(np.isfinite(g), g, -1.0)  # no crossover: an infinite margin
+        act = np.maximum(0.0, g_fin + lam / rho)
+        lagr = f + np.sum(0.5 * rho * act**2 - lam**2 / (2 * rho), axis=-1)
+        grad = df + (np.einsum("nc,ncp->np", rho * act, dg) if n_con else 0.0)
+        grad = np.where(np.isfinite(grad), grad, 0.0)
+        ok = status == 0
+        if record(it, x, vals, status, g, lagr, grad, lam):
             break
         last_ok = np.where(ok[:, None], x, last_ok)
         u = (x - lo) / width
@@ -176,10 +297,39 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         state = _keep_rows(ok, new_state, state, n_starts)
         if t.method == "augmented_lagrangian" and n_con and (it + 1) % t.multiplier_every == 0:
             lam = np.where(ok[:, None], np.maximum(0.0, lam + rho * g_fin), lam)
-    bar.close()
-    hist = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
-    best = best_feasible(spec, hist)
-    return {"history": hist, "best": best, "calls": len(rows), "starts": n_starts}
+    return x
+
+
+def _sqp(t, evaluate, record, x, lo, width, its, st=None, nu=None):
+    """The trust-region SQP of ``sqp.py``; a start whose first point diverged moves half-way
+    to the lower corner of the box (the smallest learning rates) until one is ok. ``st``:
+    a ``TrustState`` to go on from (after ``verify`` tightened a limit: its next steps are
+    computed first). Returns the final points (coordinates) and the state."""
+    from .sqp import TrustState
+
+    n_starts = x.shape[0]
+    n_con = len(t.constraints)
+    if st is None:
+        st = TrustState(n_starts, t.trust_radius, t.penalty)
+        u = (x - lo) / width
+        nu = np.zeros((n_starts, n_con))
+    else:
+        u_next, nu = st.steps(t.backoff)
+        u = np.where(st.valid[:, None], u_next, st.u)
+    for it in its:
+        vals, status, f, df, g, dg = evaluate(lo + width * u)
+        ok = status == 0
+        df_u = np.where(np.isfinite(df), df * width, 0.0)
+        dg_u = np.where(np.isfinite(dg), dg * width, 0.0)
+        st.update(u, f, g, df_u, dg_u, ok, t.trust_max)
+        lagr = np.where(ok, f + np.sum(nu * np.where(np.isfinite(g), g, 0.0), axis=-1), np.inf)
+        if record(it, lo + width * u, vals, status, g, lagr, df_u, nu):
+            break
+        u_next, nu = st.steps(t.backoff)
+        if st.valid.all() and st.converged(t.tol, t.trust_min).all():
+            break  # every start feasible and its model predicts < tol: one more call is waste
+        u = np.where(st.valid[:, None], u_next, 0.5 * u)
+    return lo + width * st.u, st
 
 
 def _keep_rows(ok, new, old, n: int):
@@ -194,8 +344,13 @@ def _keep_rows(ok, new, old, n: int):
     return jax.tree_util.tree_map(pick, new, old)
 
 
-def best_feasible(spec: TuneSpec, hist: dict) -> dict | None:
-    J = np.where(hist["feasible"], hist["objective"], np.inf)
+def best_feasible(spec: TuneSpec, hist: dict, limits: dict | None = None) -> dict | None:
+    """The lowest J over the ok iterates feasible under ``limits`` (default: the spec's)."""
+    feas = hist["feasible"]
+    if limits is not None:
+        g, _ = normalised_constraints(spec, hist["quantities"], limits)
+        feas = (hist["status"] == 0) & np.all(g <= 0, axis=-1)
+    J = np.where(feas, hist["objective"], np.inf)
     if not np.isfinite(J).any():
         return None
     it, k = np.unravel_index(np.argmin(J), J.shape)
