@@ -1,8 +1,9 @@
 """``hafc tune SPEC.toml -o OUT.h5``: choose learning rates under stability-margin constraints.
 
 The spec's parameters (log coordinates, bounds), several starts as one batch, constraints by a
-trust-region SQP (default) or optax on an augmented Lagrangian (docs/tuning.md); every iterate streamed to OUT.h5 with a
-progress bar; the best feasible point is checked by the analysis and by simulation.
+trust-region SQP (default) or optax on an augmented Lagrangian (docs/tuning.md); every iterate
+streamed to OUT.h5 with a progress bar; the best feasible point is checked by the analysis and
+by simulation.
 """
 
 from __future__ import annotations
@@ -47,8 +48,13 @@ def run(args) -> int:
         if not out.parent.parent.is_dir():
             raise UserError(f"directory {out.parent.parent} does not exist")
         out.parent.mkdir()
+    from ..closed_loop import ConfigError
+
     with TuneWriter(out, spec, overwrite=args.overwrite) as w:
-        res = tune(spec, store=w, progress=not args.no_progress)
+        try:
+            res = tune(spec, store=w, progress=not args.no_progress)
+        except ConfigError as exc:  # e.g. verify on a horizon too short for its check
+            raise UserError(str(exc)) from None
         best = res["best"]
         w.write_json("best", best)
         summary = {"file": str(out), "best": best, "iterations": res["calls"],
