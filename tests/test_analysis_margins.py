@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 
 from hafc_jax.analysis import loop_direct, loop_indirect, loop_plant_input, margins
+from hafc_jax.analysis.margins import margins_flagged
 
 D = 6
 
 
-def _random_systems(n, seed):
+def _random_systems(n, seed, D=D):
     rng = np.random.default_rng(seed)
     nums, dens, stable = np.zeros((n, D + 1)), np.zeros((n, D + 1)), np.zeros(n, bool)
     for i in range(n):
@@ -237,3 +238,72 @@ def test_pe_inputs_accept_jax_arrays_and_keep_numpy_values():
 
     fd = (dm(0.2 + 1e-7) - dm(0.2 - 1e-7)) / 2e-7
     assert float(jax.grad(dm)(0.2)) == pytest.approx(float(fd), rel=1e-6)
+
+
+# ---- issue 10 item 4: the eigensolver-free fast path, its fallback, and the batch buckets
+
+
+def _margin_arrays(m):
+    return {f: np.asarray(getattr(m, f), float) for f in m._fields}
+
+
+def test_fast_path_matches_companion_eigenvalues_where_it_does_not_flag():
+    """The fast path (bracketed Newton, closed forms, Routh) against the companion-eigenvalue
+    method on random systems of degree <= 3 and the paper's loops: equal where it does not flag
+    a system (to 1e-9), and it flags few, so the comparison covers most systems. (Against
+    python-control: the tests above, whose degree-3 loops take the fast path.)"""
+    nums, dens, _ = _random_systems(256, seed=2007, D=3)
+    gam = np.logspace(-1, 4, 21)
+    loops = [loop_direct(2.0, 2.0, gam, 0.0, 1.0, 1.0), loop_direct(1.0, 0.5, gam, 10.0, 1.0, 1.0),
+             loop_plant_input(2.0, 2.0, gam, 0.1 * gam)]  # fmt: skip
+    paper = [np.concatenate([np.asarray(nd[k]) for nd in loops]) for k in (0, 1)]
+    sets = [(nums, dens), tuple(paper)]  # degree 3 (the fast path's; 6 goes to eigenvalues)
+    for num, den in sets:
+        fast, eig = margins(num, den, method="fast"), margins(num, den, method="eig")
+        flagged = margins_flagged(num, den)
+        assert flagged.mean() < 0.05, flagged.mean()
+        for field, a in _margin_arrays(fast).items():
+            b = _margin_arrays(eig)[field]
+            np.testing.assert_allclose(a[~flagged], b[~flagged], rtol=1e-9, atol=0, err_msg=field)
+
+
+def test_random_degree3_systems_match_python_control_on_the_fast_path():
+    """Degree <= 3 (the paper's loops' degree) takes the eigensolver-free path by default."""
+    nums, dens, stable = _random_systems(256, seed=2010, D=3)
+    assert margins_flagged(nums, dens).mean() < 0.05  # most systems take the fast path
+    worst, ours_stable = _check(nums, dens)
+    np.testing.assert_array_equal(ours_stable, stable)
+    assert worst < 1e-6
+
+
+def test_tangency_and_marginal_closed_loop_go_to_the_eigensolver():
+    """L = 2s/(s+1)^2 touches |L| = 1 at w = 1 without crossing (|num|^2 - |den|^2 = -(w^2-1)^2):
+    whether that double root is 'exactly real' is rounding (python-control finds it at
+    w = 1 + 1e-8 with PM = +180, the eigenvalues here at w = 1 with PM = -180), so the fast path
+    hands the system to the eigensolver, and margins() returns exactly the eigenvalue method's
+    values (the method before issue 10). So does
+    s^3 + s (closed-loop roots on the imaginary axis) and a gain crossover at w ~ 1e-8."""
+    num = np.array([[0.0, 0.0, 2.0, 0.0], [0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 1e-8, 1.0]])
+    den = np.array([[0.0, 1.0, 2.0, 1.0], [1.0, 0.0, 1.0, -1.0], [0.0, 1e8, 1e8, 0.0]])
+    assert margins_flagged(num, den).all()
+    auto, eig = _margin_arrays(margins(num, den)), _margin_arrays(margins(num, den, "eig"))
+    for field in auto:
+        np.testing.assert_array_equal(auto[field], eig[field], err_msg=field)
+    assert not auto["closed_loop_stable"][1]  # roots 0, +-j: not in the open left half-plane
+
+
+def test_no_recompilation_per_batch_size():
+    """Batch sizes that share a power-of-two bucket add no trace of the compiled function, and
+    the padded rows do not leak into the results."""
+    from hafc_jax.analysis.margins import TRACE_COUNTS, bucket_size
+
+    assert [bucket_size(n) for n in (1, 64, 65, 128, 129, 5000)] == [64, 64, 128, 128, 256, 8192]
+    nums, dens, _ = _random_systems(128, seed=3, D=3)
+    whole = _margin_arrays(margins(nums, dens))
+    before = TRACE_COUNTS["fast"]
+    for n in (65, 100, 127):
+        part = _margin_arrays(margins(nums[:n], dens[:n]))
+        for field, a in part.items():
+            assert a.shape[0] == n
+            np.testing.assert_array_equal(a, whole[field][:n], err_msg=field)
+    assert TRACE_COUNTS["fast"] == before  # the bucket of 128 was compiled once, above

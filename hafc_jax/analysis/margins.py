@@ -3,12 +3,12 @@
 Conventions are those of python-control's ``stability_margins`` (unit negative
 feedback), checked against it in ``tests/test_analysis_margins.py``:
 
-- Crossovers are found exactly, as roots of real polynomials in ``x = w^2`` (companion
-  eigenvalues): gain crossovers ``|num(jw)|^2 - |den(jw)|^2 = 0`` with ``w > 0``; phase
-  crossovers ``Im(num(jw) conj(den(jw))) = 0`` with ``w >= 0`` (``w = 0`` included, as
-  python-control does) where ``L(jw)`` lies on the closed negative real axis and is finite.
-  A root counts as real only if its imaginary part is exactly zero (``numpy.isreal``,
-  as python-control), so tangencies that do not cross are usually dropped.
+- Crossovers are roots of real polynomials in ``x = w^2``: gain crossovers
+  ``|num(jw)|^2 - |den(jw)|^2 = 0`` with ``w > 0``; phase crossovers
+  ``Im(num(jw) conj(den(jw))) = 0`` with ``w >= 0`` (``w = 0`` included, as python-control
+  does) where ``L(jw)`` lies on the closed negative real axis and is finite. python-control
+  takes the roots from companion eigenvalues and counts one as real only if its imaginary part
+  is exactly zero (``numpy.isreal``), so tangencies that do not cross are usually dropped.
 - ``gain_margin`` (absolute, not dB): ``1/|L(j w_pc)|`` at the phase crossover whose
   ``|log GM|`` is smallest; ``inf`` (frequency nan) if there is none or all are ``inf``.
 - ``phase_margin_deg``: ``mod(angle L(j w_gc), 360) - 180`` in ``[-180, 180)`` at the gain
@@ -21,7 +21,31 @@ feedback), checked against it in ``tests/test_analysis_margins.py``:
   closed loop is stable: see ``closed_loop_stable``.
 - Ties are broken towards the lowest frequency.
 
-Everything runs in one jitted call on the CPU device (the eigensolver is CPU-only).
+How the roots are found (issue 10), ``method`` of ``margins``:
+
+- ``"fast"`` (the default path for loops of degree <= ``FAST_MAX_DEGREE`` = 4; the paper's loops
+  have degree 3): no eigensolver. ``_real_roots.nonnegative_roots`` isolates the real roots by
+  the derivative cascade (each root of ``F``'s derivative splits the axis into intervals where
+  ``F`` is monotone), starts each interval from the closed-form root of the quadratic or cubic
+  (trigonometric/Cardano) and polishes it by safeguarded Newton in the bracket; higher degrees
+  iterate from the bracket alone. Exact zero roots are divided out (as LAPACK's balancing
+  isolates them). Closed-loop stability is Routh-Hurwitz on ``den + num``. Every operation is
+  elementwise over the batch (coefficients as columns), so XLA fuses it into a few vectorised
+  loops with no per-system LAPACK call.
+- A system is *flagged* where the fast path could disagree with the eigenvalues about which
+  roots are exactly real: a near-multiple root or a tangency (``|F(c)| <= 1e-9 sum|F_k| c^k`` at a
+  critical point ``c``), a root within ``1e-13 B`` of ``x = 0`` (``B`` Fujiwara's root bound),
+  an iteration not converged to ``64 eps`` of the evaluation, or a closed-loop root within
+  ``1e-9 B`` of the imaginary axis (Routh of ``den + num`` at ``s -/+ 1e-9 B`` disagree).
+- ``"eig"``: companion eigenvalues for every system (the method before issue 10, LAPACK
+  ``geev``, CPU only). ``"auto"`` (default): ``"fast"``, with the flagged systems recomputed by
+  ``"eig"`` (on the host: gathered, padded to their own bucket, scattered back; inside a trace:
+  a ``lax.cond``); ``"eig"`` for loops of degree above ``FAST_MAX_DEGREE``.
+- Concrete batches are padded to a power of two (at least ``MIN_BUCKET``; ``bucket_size``), so
+  a new batch size compiles nothing new (``TRACE_COUNTS``). The GM selection ranks ``|log GM|``
+  by the equivalent ``max(GM, 1/GM)`` (logarithms are slow on XLA:CPU).
+
+Measured in ``benchmarks/margins_speed.py`` (docs/benchmarks.md has the table).
 
 Derivatives (issue 9): the margins are differentiable in the coefficients, in forward and
 reverse mode, by implicit differentiation at each crossover (a ``custom_jvp``; the values are
@@ -34,14 +58,27 @@ the selected one; a missing crossover (nan) or an infinite margin has derivative
 (``dF/dw = 0``) has none (0 is returned).
 """
 
+import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._poly import magnitude_polynomial, pad_to, phase_polynomial, poly_val
-from .roots import companion_roots_jnp, on_cpu
+from ._poly import pad_to, poly_val
+from ._real_roots import horner, nonnegative_roots, root_bound, sort_ascending
+from .roots import companion_roots_jnp, cpu_device
+
+# Which root finder: "fast" (closed form / bracketed Newton, _real_roots.py, no LAPACK),
+# "eig" (companion eigenvalues, the general method), "auto" (fast, and eig for the systems
+# the fast path flags, inside one trace: what margins_traced uses).
+METHODS = ("fast", "eig", "auto")
+# Batches are padded to a power of two at least this large (one compilation per bucket).
+MIN_BUCKET = 64
+# "auto" uses the fast path up to this loop degree (the paper's loops have degree 3), companion
+# eigenvalues above it: the fast path's compile time grows quickly with the degree (about 3x
+# eig's at degree 6) while the eigensolver's cost per system is small there anyway.
+FAST_MAX_DEGREE = 4
 
 
 class Margins(NamedTuple):
@@ -61,75 +98,227 @@ class Margins(NamedTuple):
     gain_margins_all: jnp.ndarray  # (..., D)
 
 
-def _real_nonneg_sqrt(x_roots, strict):
-    """``sqrt(x)`` for exactly real roots ``x > 0`` (``>= 0`` if not strict), else nan."""
-    xr = jnp.real(x_roots)
-    real = jnp.isfinite(xr) & (jnp.imag(x_roots) == 0)
-    ok = real & ((xr > 0) if strict else (xr >= 0))
-    return jnp.where(ok, jnp.sqrt(jnp.where(ok, xr, 1.0)), jnp.nan)
+# ---- polynomials as columns (lists of batch-shaped arrays, highest power first)
 
 
-def _eval(num, den, w):
-    s = 1j * w
-    s0 = jnp.where(jnp.isnan(w), 0.0, s)
-    return poly_val(num, s0), poly_val(den, s0)
+def _cols(p):
+    return [p[..., k] for k in range(p.shape[-1])]
 
 
-def _margins_values(num, den):
-    d = num.shape[-1] - 1
+def _mul(a, b):
+    out = [None] * (len(a) + len(b) - 1)
+    for i, ai in enumerate(a):
+        for j, bj in enumerate(b):
+            out[i + j] = ai * bj if out[i + j] is None else out[i + j] + ai * bj
+    return out
+
+
+def _reflect(p):  # p(-s)
+    n = len(p) - 1
+    return [c if (n - i) % 2 == 0 else -c for i, c in enumerate(p)]
+
+
+def _magnitude_cols(nc, dc):
+    """``|num(jw)|^2 - |den(jw)|^2`` in ``x = w^2`` (``D + 1`` columns)."""
+    e = [a - b for a, b in zip(_mul(nc, _reflect(nc)), _mul(dc, _reflect(dc)), strict=True)]
+    d = len(nc) - 1
+    # s^(2j) = (-1)^j x^j; even powers sit at indices 0, 2, ..., 2D
+    return [e[2 * i] if (d - i) % 2 == 0 else -e[2 * i] for i in range(d + 1)]
+
+
+def _phase_cols(nc, dc):
+    """``q(x)`` with ``Im(num(jw) conj(den(jw))) = w q(w^2)`` (``D`` columns)."""
+    f = _mul(nc, _reflect(dc))
+    d = len(nc) - 1
+    # s^(2j+1) = j (-1)^j w^(2j+1); odd powers sit at indices 1, 3, ..., 2D - 1
+    return [f[2 * i + 1] if (d - 1 - i) % 2 == 0 else -f[2 * i + 1] for i in range(d)]
+
+
+def _eval(nc, dc, w):
+    """``num(jw)``, ``den(jw)`` (complex; 0 where ``w`` is nan)."""
+    s = jnp.where(jnp.isnan(w), 0.0, 1j * w)
+    return horner(nc, s), horner(dc, s)
+
+
+# ---- crossover frequencies and closed-loop stability, by either method
+
+
+def _sqrt_or_nan(xs):
+    return [jnp.sqrt(x) for x in xs]  # nan stays nan
+
+
+def _crossings_fast(nc, dc):
+    """Gain crossovers (ascending, ``D``), phase crossovers ``w > 0`` and exact zeros
+    (``D - 1``), closed-loop stability, and where an eigensolver might disagree."""
+    xc, amb_c = nonnegative_roots(_magnitude_cols(nc, dc), strict=True)
+    q = _phase_cols(nc, dc)
+    xp, amb_p = nonnegative_roots(q, strict=False) if len(q) >= 2 else ([], False)
+    stable, amb_s = _hurwitz(nc, dc)
+    return _sqrt_or_nan(xc), _sqrt_or_nan(xp), stable, amb_c | amb_p | amb_s
+
+
+def _crossings_eig(nc, dc):
+    def real_sqrt(r, strict):
+        xr = jnp.real(r)
+        ok = jnp.isfinite(xr) & (jnp.imag(r) == 0) & ((xr > 0) if strict else (xr >= 0))
+        return _cols(jnp.sort(jnp.where(ok, jnp.sqrt(jnp.where(ok, xr, 1.0)), jnp.nan), -1))
+
+    wc = real_sqrt(companion_roots_jnp(jnp.stack(_magnitude_cols(nc, dc), -1)), True)
+    q = _phase_cols(nc, dc)
+    wp = real_sqrt(companion_roots_jnp(jnp.stack(q, -1)), False) if len(q) >= 2 else []
+    cl_p = [a + b for a, b in zip(nc, dc, strict=True)]
+    cl = companion_roots_jnp(jnp.stack(cl_p, -1))
+    nonzero = jnp.any(jnp.stack(cl_p, -1) != 0, -1)
+    stable = jnp.all(jnp.isnan(cl) | (jnp.real(cl) < 0), axis=-1) & nonzero
+    return wc, wp, stable
+
+
+def _taylor_shift(p, a):
+    """Coefficients of ``p(s + a)`` (repeated synthetic division)."""
+    p = list(p)
+    n = len(p) - 1
+    for i in range(n):
+        for j in range(1, n - i + 1):
+            p[j] = p[j] + a * p[j - 1]
+    return p
+
+
+def _routh_stable(p):
+    """Routh-Hurwitz: all roots in ``Re s < 0``; and whether the array hit an exact zero (or
+    a non-finite entry) in its first column, where the test is undecided."""
+    n = len(p) - 1
+    lead_i, _ = _leading_index(p)
+    # shift the leading nonzero coefficient first (trailing zeros: the same first column)
+    sh = []
+    for k in range(n + 1):
+        v = jnp.zeros_like(p[0])
+        for i in range(n + 1):
+            src = i + k
+            if src <= n:
+                v = jnp.where(lead_i == i, p[src], v)
+        sh.append(v)
+    deg = n - lead_i
+    rows = [sh[0::2], sh[1::2]]
+    width = len(rows[0])
+    rows[1] = rows[1] + [jnp.zeros_like(p[0])] * (width - len(rows[1]))
+    for _ in range(n - 1):
+        a, b = rows[-2], rows[-1]
+        piv = jnp.where(b[0] == 0, 1.0, b[0])
+        nxt = [(b[0] * a[k + 1] - a[0] * b[k + 1]) / piv for k in range(width - 1)]
+        rows.append(nxt + [jnp.zeros_like(p[0])])
+    first = [r[0] for r in rows]
+    ok = jnp.ones(jnp.shape(p[0]), bool)
+    undecided = jnp.zeros(jnp.shape(p[0]), bool)
+    sign0 = first[0] > 0
+    for i, f in enumerate(first):
+        inside = i <= deg
+        ok = ok & (~inside | ((f > 0) == sign0) & (f != 0))
+        undecided = undecided | (inside & ((f == 0) | ~jnp.isfinite(f)))
+    return ok & (lead_i <= n), undecided
+
+
+def _leading_index(p):
+    n = len(p)
+    idx = jnp.full(jnp.shape(p[0]), n)
+    for i in range(n - 1, -1, -1):
+        idx = jnp.where(p[i] != 0, i, idx)
+    return idx, None
+
+
+def _hurwitz(nc, dc):
+    """Closed loop ``den + num`` stable (Routh), and undecided where a root lies within
+    ``1e-9`` of the largest root magnitude from the imaginary axis (the eigenvalues' real
+    parts could then have either sign) or the Routh array hits a zero."""
+    p = [a + b for a, b in zip(nc, dc, strict=True)]
+    delta = 1e-9 * root_bound(p)
+    left, u1 = _routh_stable(_taylor_shift(p, -delta))  # roots of p(s - d): roots + d
+    right, u2 = _routh_stable(_taylor_shift(p, delta))  # roots - d
+    # left: all Re < -d; right: all Re < d. They differ iff some root has |Re| <= d.
+    return left, (left != right) | u1 | u2
+
+
+# ---- the margins from the crossover frequencies
+
+
+def _pick(cols, idx):
+    out = cols[0]
+    for i, c in enumerate(cols[1:], 1):
+        out = jnp.where(idx == i, c, out)
+    return out
+
+
+def _first_argmin(vals):
+    best, idx = vals[0], jnp.zeros(jnp.shape(vals[0]), jnp.int32)
+    for i, v in enumerate(vals[1:], 1):
+        better = v < best
+        best = jnp.where(better, v, best)
+        idx = jnp.where(better, i, idx)
+    return idx
+
+
+def _margins_values(num, den, wc, wx):
+    """The margins' floats from the crossover frequencies (``wc (..., D)`` ascending,
+    ``wx (..., D - 1)`` the phase-polynomial roots), and the selections (for the tangents)."""
+    nc, dc = _cols(num), _cols(den)
+    wc = _cols(wc)
     # ---- gain crossovers: |L(jw)| = 1
-    wc = _real_nonneg_sqrt(companion_roots_jnp(magnitude_polynomial(num, den)), strict=True)
-    wc = jnp.sort(wc, axis=-1)  # nan last
-    n_c, d_c = _eval(num, den, wc)
-    l_c = n_c / d_c
-    pm_all = jnp.remainder(jnp.degrees(jnp.angle(l_c)), 360.0) - 180.0
-    pm_all = jnp.where(jnp.isnan(wc), jnp.nan, pm_all)
-    dm_all = jnp.radians(jnp.remainder(pm_all, 360.0)) / wc
-    has_c = jnp.any(~jnp.isnan(wc), axis=-1)
-    i_pm = jnp.argmin(jnp.where(jnp.isnan(pm_all), jnp.inf, jnp.abs(pm_all)), axis=-1)
-    i_dm = jnp.argmin(jnp.where(jnp.isnan(dm_all), jnp.inf, dm_all), axis=-1)
-
-    def pick(a, i):
-        return jnp.take_along_axis(a, i[..., None], axis=-1)[..., 0]
-
-    pm = jnp.where(has_c, pick(pm_all, i_pm), jnp.inf)
-    wgc = jnp.where(has_c, pick(wc, i_pm), jnp.nan)
-    dm = jnp.where(has_c, pick(dm_all, i_dm), jnp.inf)
-    wdm = jnp.where(has_c, pick(wc, i_dm), jnp.nan)
+    pm_all, dm_all = [], []
+    for w in wc:
+        n_c, d_c = _eval(nc, dc, w)
+        pm = jnp.remainder(jnp.degrees(jnp.angle(n_c / d_c)), 360.0) - 180.0
+        pm = jnp.where(jnp.isnan(w), jnp.nan, pm)
+        pm_all.append(pm)
+        dm_all.append(jnp.radians(jnp.remainder(pm, 360.0)) / w)
+    has_c = ~jnp.isnan(wc[0])  # ascending, nan last
+    i_pm = _first_argmin([jnp.where(jnp.isnan(p), jnp.inf, jnp.abs(p)) for p in pm_all])
+    i_dm = _first_argmin([jnp.where(jnp.isnan(d), jnp.inf, d) for d in dm_all])
+    pm = jnp.where(has_c, _pick(pm_all, i_pm), jnp.inf)
+    wgc = jnp.where(has_c, _pick(wc, i_pm), jnp.nan)
+    dm = jnp.where(has_c, _pick(dm_all, i_dm), jnp.inf)
+    wdm = jnp.where(has_c, _pick(wc, i_dm), jnp.nan)
 
     # ---- phase crossovers: L(jw) real, on the closed negative real axis, finite
-    q = phase_polynomial(num, den)  # (..., D)
-    q_nonzero = jnp.any(q != 0, axis=-1)
-    if d >= 2:
-        wx = _real_nonneg_sqrt(companion_roots_jnp(q), strict=False)
-    else:
-        wx = jnp.zeros(q.shape[:-1] + (0,))
-    w0 = jnp.where(q_nonzero, 0.0, jnp.nan)[..., None]  # w = 0 is always a root of w q(w^2)
-    wp = jnp.concatenate([w0, wx], axis=-1)  # (..., D)
-    n_p, d_p = _eval(num, den, wp)
-    finite = (d_p != 0) & ~jnp.isnan(wp)
-    l_p = n_p / jnp.where(finite, d_p, 1.0)
-    # python-control keeps ``L <= 0`` in numpy's lexicographic complex order
-    neg = (jnp.real(l_p) < 0) | ((jnp.real(l_p) == 0) & (jnp.imag(l_p) <= 0))
-    keep = finite & neg
-    wp = jnp.where(keep, wp, jnp.nan)
-    order = jnp.argsort(wp, axis=-1)
-    wp = jnp.take_along_axis(wp, order, axis=-1)
-    mag = jnp.take_along_axis(jnp.abs(l_p), order, axis=-1)
-    gm_all = jnp.where(jnp.isnan(wp), jnp.nan, 1.0 / mag)
-    valid = ~jnp.isnan(wp)
-    all_inf = jnp.all(~valid | jnp.isinf(gm_all), axis=-1)
+    q_nonzero = jnp.zeros(has_c.shape, bool)
+    for c in _phase_cols(nc, dc):
+        q_nonzero = q_nonzero | (c != 0)
+    w0 = jnp.where(q_nonzero, 0.0, jnp.nan)  # w = 0 is always a root of w q(w^2)
+    wp, mags = [], []
+    for w in [w0, *_cols(wx)]:
+        n_p, d_p = _eval(nc, dc, w)
+        finite = (d_p != 0) & ~jnp.isnan(w)
+        l_p = n_p / jnp.where(finite, d_p, 1.0)
+        # python-control keeps ``L <= 0`` in numpy's lexicographic complex order
+        neg = (jnp.real(l_p) < 0) | ((jnp.real(l_p) == 0) & (jnp.imag(l_p) <= 0))
+        wp.append(jnp.where(finite & neg, w, jnp.nan))
+        mags.append(jnp.abs(l_p))
+    wp, mags = sort_ascending(wp, mags)
+    gm_all = [jnp.where(jnp.isnan(w), jnp.nan, 1.0 / m) for w, m in zip(wp, mags, strict=True)]
+    valid = [~jnp.isnan(w) for w in wp]
+    all_inf = jnp.ones(has_c.shape, bool)
+    for v, g in zip(valid, gm_all, strict=True):
+        all_inf = all_inf & (~v | jnp.isinf(g))
+    # |log GM| ranks as max(GM, 1/GM) (monotone in it; no logarithm: they are slow on XLA:CPU)
     with np.errstate(divide="ignore"):
-        score = jnp.where(valid, jnp.abs(jnp.log(gm_all)), jnp.nan)
-    # argmin over valid entries; entries with infinite score tie like numpy's np.where(==min)
-    score = jnp.where(valid, score, jnp.inf)
-    best = jnp.min(score, axis=-1, keepdims=True)
-    i_gm = jnp.argmax(valid & (score == best), axis=-1)
-    gm = jnp.where(all_inf, jnp.inf, pick(gm_all, i_gm))
-    wpc = jnp.where(all_inf, jnp.nan, pick(wp, i_gm))
+        score = [
+            jnp.where(v, jnp.maximum(g, 1.0 / g), jnp.inf)
+            for v, g in zip(valid, gm_all, strict=True)
+        ]
+    # the first valid entry with the smallest score; entries with infinite score tie like
+    # numpy's np.where(== min)
+    best = score[0]
+    for sc in score[1:]:
+        best = jnp.minimum(best, sc)
+    hit = [v & (sc == best) for v, sc in zip(valid, score, strict=True)]
+    i_gm = jnp.zeros(has_c.shape, jnp.int32)
+    for i in range(len(hit) - 1, -1, -1):
+        i_gm = jnp.where(hit[i], i, i_gm)
+    gm = jnp.where(all_inf, jnp.inf, _pick(gm_all, i_gm))
+    wpc = jnp.where(all_inf, jnp.nan, _pick(wp, i_gm))
 
+    st = functools.partial(jnp.stack, axis=-1)
     picks = (i_pm, i_dm, i_gm, has_c, all_inf)
-    return (gm, pm, dm, wpc, wgc, wdm, wc, pm_all, dm_all, wp, gm_all), picks
+    floats = (gm, pm, dm, wpc, wgc, wdm, st(wc), st(pm_all), st(dm_all), st(wp), st(gm_all))
+    return floats, picks
 
 
 def _tangents(num, den, dnum, dden, wc, wp, picks):
@@ -137,7 +326,7 @@ def _tangents(num, den, dnum, dden, wc, wp, picks):
     i_pm, i_dm, i_gm, has_c, all_inf = picks
 
     def lval(n, d_, w):
-        nv, dv = _eval(n, d_, w)
+        nv, dv = _eval_arrays(n, d_, w)
         return nv, dv
 
     def mag(n, d_, w):
@@ -191,44 +380,163 @@ def _tangents(num, den, dnum, dden, wc, wp, picks):
     return (dgm, dpm, ddm, dwpc, dwgc, dwdm, dwc, dpm_all, ddm_all, dwp, dgm_all)
 
 
+def _eval_arrays(num, den, w):
+    s = 1j * w
+    s0 = jnp.where(jnp.isnan(w), 0.0, s)
+    return poly_val(num, s0), poly_val(den, s0)
+
+
 @jax.custom_jvp
-def _margin_floats(num, den):
-    return _margins_values(num, den)[0]
+def _margin_floats(num, den, wc, wx):
+    return _margins_values(num, den, wc, wx)[0]
 
 
 @_margin_floats.defjvp
 def _margin_floats_jvp(primals, tangents):
-    num, den = primals
-    dnum, dden = tangents
-    out, picks = _margins_values(num, den)
-    wc, wp = out[6], out[9]
-    return out, _tangents(num, den, dnum, dden, wc, wp, picks)
+    num, den, wc, wx = primals  # the crossovers' own tangents are not used: implicit function
+    dnum, dden = tangents[:2]
+    out, picks = _margins_values(num, den, wc, wx)
+    return out, _tangents(num, den, dnum, dden, out[6], out[9], picks)
 
 
-def _margins_core(num, den):
-    gm, pm, dm, wpc, wgc, wdm, wc, pm_all, dm_all, wp, gm_all = _margin_floats(num, den)
-    # ---- closed loop (unit negative feedback): roots of den + num
-    cl = companion_roots_jnp(jax.lax.stop_gradient(den + num))
-    stable = jnp.all(jnp.isnan(cl) | (jnp.real(cl) < 0), axis=-1) & jnp.any(den + num != 0, -1)
-    return Margins(gm, pm, dm, wpc, wgc, wdm, stable, wc, pm_all, dm_all, wp, gm_all)
+def _crossings(num, den, method):
+    """``(wc (..., D), wx (..., D - 1), stable, flagged)`` by ``method`` (see ``METHODS``)."""
+    nc, dc = _cols(num), _cols(den)
+    st = functools.partial(jnp.stack, axis=-1)
+
+    def stack(wc, wx):
+        wx = st(wx) if wx else jnp.zeros(num.shape[:-1] + (0,))
+        return st(wc), wx
+
+    if method == "auto" and num.shape[-1] - 1 > FAST_MAX_DEGREE:
+        method = "eig"
+    if method == "eig":
+        wc, wx, stable = _crossings_eig(nc, dc)
+        return *stack(wc, wx), stable, jnp.zeros(stable.shape, bool)
+    wc, wx, stable, flagged = _crossings_fast(nc, dc)
+    wc, wx = stack(wc, wx)
+    flagged = jnp.broadcast_to(flagged, stable.shape)
+    if method == "fast":
+        return wc, wx, stable, flagged
+
+    def merged():
+        e_wc, e_wx, e_stable = _crossings(num, den, "eig")[:3]
+        f = flagged[..., None]
+        return jnp.where(f, e_wc, wc), jnp.where(f, e_wx, wx), jnp.where(flagged, e_stable, stable)
+
+    wc, wx, stable = jax.lax.cond(jnp.any(flagged), merged, lambda: (wc, wx, stable))
+    return wc, wx, stable, flagged
 
 
-margins_traced = _margins_core  # the pure function (jit/vmap/grad inside a larger trace)
+def _margins_core(num, den, method="auto"):
+    """``(Margins, flagged)``: ``flagged`` marks the systems the fast path could not settle
+    (recomputed with eigenvalues when ``method == "auto"``; see the module docstring)."""
+    c = _crossings(jax.lax.stop_gradient(num), jax.lax.stop_gradient(den), method)
+    wc, wx, stable, flagged = jax.tree_util.tree_map(jax.lax.stop_gradient, c)
+    gm, pm, dm, wpc, wgc, wdm, wc, pm_all, dm_all, wp, gm_all = _margin_floats(num, den, wc, wx)
+    m = Margins(gm, pm, dm, wpc, wgc, wdm, stable, wc, pm_all, dm_all, wp, gm_all)
+    return m, flagged
 
 
-_margins_cpu = on_cpu(_margins_core)
+def margins_traced(num, den):
+    """The pure function (jit/vmap/grad inside a larger trace): fast path, eigenvalues for the
+    flagged systems (a ``lax.cond``: under ``vmap`` both run). Same-length ``num``, ``den``."""
+    return _margins_core(num, den, "auto")[0]
 
 
-def margins(num, den):
+# ---- the host entry point: bucketed batches, the flagged systems recomputed separately
+
+TRACE_COUNTS = {"fast": 0, "eig": 0, "auto": 0}  # traces of the compiled functions below
+
+
+@functools.partial(jax.jit, static_argnums=2)
+def _compiled(num, den, method):
+    TRACE_COUNTS[method] += 1  # runs at trace time only
+    return _margins_core(num, den, method)
+
+
+def bucket_size(n):
+    """The padded batch size for ``n`` systems: a power of two, at least ``MIN_BUCKET``."""
+    return max(MIN_BUCKET, 1 << max(n - 1, 0).bit_length())
+
+
+def _padded(num, den, size):
+    k = size - num.shape[0]
+    if k == 0:
+        return num, den
+    # padding rows: L = 0 / 1 (no crossover, nothing flagged)
+    pad_num = np.zeros((k, num.shape[1]))
+    pad_den = np.zeros((k, den.shape[1]))
+    pad_den[:, -1] = 1.0
+    return np.concatenate([num, pad_num]), np.concatenate([den, pad_den])
+
+
+def _run(num, den, method):
+    cpu = cpu_device()
+    with jax.default_device(cpu):
+        return _compiled(jax.device_put(num, cpu), jax.device_put(den, cpu), method)
+
+
+def margins(num, den, method="auto"):
     """Stability margins of ``L = num/den`` (see module docstring for conventions).
 
     ``num (..., n)``, ``den (..., m)``: real coefficients, highest power first, batch on
     the leading axes, zero-padded leading coefficients allowed. Returns ``Margins`` of
     arrays on the CPU device. A batch of 10^5 loops runs in one call.
+
+    ``method``: ``"auto"`` (default) the eigensolver-free fast path, with the systems it flags
+    recomputed by companion eigenvalues; ``"eig"`` eigenvalues for every system; ``"fast"``
+    the fast path alone (flagged systems keep its values: for testing). Concrete inputs are
+    padded to a power-of-two batch (``bucket_size``), so a new batch size compiles nothing
+    new; inside a trace (``jax.grad`` of a function calling ``margins``) the call is
+    ``margins_traced`` on the given shape.
     """
-    num = jnp.asarray(num, dtype=jnp.float64)
-    den = jnp.asarray(den, dtype=jnp.float64)
+    if method not in METHODS:
+        raise ValueError(f"margins: method {method!r} is not one of {METHODS}")
+    if isinstance(num, jax.core.Tracer) or isinstance(den, jax.core.Tracer):
+        num, den = _aligned(jnp.asarray(num, jnp.float64), jnp.asarray(den, jnp.float64))
+        cpu = cpu_device()
+        with jax.default_device(cpu):
+            return _traced_cpu(jax.device_put(num, cpu), jax.device_put(den, cpu))
+    num, den = _aligned(np.asarray(num, np.float64), np.asarray(den, np.float64))
+    batch, n = num.shape[:-1], num.shape[-1]
+    num, den = num.reshape(-1, n), den.reshape(-1, n)
+    size = num.shape[0]
+    if method == "auto" and n - 1 > FAST_MAX_DEGREE:
+        method = "eig"
+    m, flagged = _run(*_padded(num, den, bucket_size(size)), "eig" if method == "eig" else "fast")
+    idx = np.flatnonzero(np.asarray(flagged)[:size]) if method == "auto" else np.zeros(0, int)
+    if size == m.gain_margin.shape[0] and batch == (size,) and not idx.size:
+        return m  # a full bucket, nothing to recompute: no copy
+    m = [np.asarray(a)[:size] for a in m]  # views of the CPU buffers
+    if idx.size:
+        sub, _ = _run(*_padded(num[idx], den[idx], bucket_size(idx.size)), "eig")
+        m = [a.copy() for a in m]
+        for a, b in zip(m, sub, strict=True):
+            a[idx] = np.asarray(b)[: idx.size]
+    cpu = cpu_device()
+    return Margins(*(jax.device_put(a.reshape(batch + a.shape[1:]), cpu) for a in m))
+
+
+def margins_flagged(num, den):
+    """Which systems the fast path hands to the eigensolver (bool, the batch shape)."""
+    num, den = _aligned(np.asarray(num, np.float64), np.asarray(den, np.float64))
+    batch, n = num.shape[:-1], num.shape[-1]
+    num, den = num.reshape(-1, n), den.reshape(-1, n)
+    _, flagged = _run(*_padded(num, den, bucket_size(num.shape[0])), "fast")
+    return np.asarray(flagged)[: num.shape[0]].reshape(batch)
+
+
+def _aligned(num, den):
+    """Both padded to the same length (at least 2) and broadcast to one batch shape."""
     n = max(num.shape[-1], den.shape[-1], 2)
-    num, den = pad_to(num, n), pad_to(den, n)
-    num, den = jnp.broadcast_arrays(num, den)
-    return _margins_cpu(num, den)
+    if isinstance(num, np.ndarray) and isinstance(den, np.ndarray):
+        num, den = (np.concatenate([np.zeros(p.shape[:-1] + (n - p.shape[-1],)), p], -1)
+                    for p in (num, den))  # fmt: skip
+        return np.broadcast_arrays(num, den)
+    return jnp.broadcast_arrays(pad_to(num, n), pad_to(den, n))
+
+
+@jax.jit
+def _traced_cpu(num, den):
+    return margins_traced(num, den)
