@@ -51,6 +51,23 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT))
+
+
+def _devices_from_argv(argv) -> None:
+    """Before JAX starts: host devices as ``hafc`` asks for them (one per core, or
+    ``--devices N``), so that the engine measured is the one the CLI runs."""
+    from hafc_jax.host_devices import host_devices_env
+
+    if "--devices" in argv:
+        i = argv.index("--devices")
+        if i + 1 < len(argv):
+            os.environ.setdefault("HAFC_JAX_DEVICES", argv[i + 1])
+    os.environ.update(host_devices_env())
+
+
+if __name__ == "__main__":
+    _devices_from_argv(sys.argv[1:])
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -65,6 +82,7 @@ from hafc_jax.closed_loop import (  # noqa: E402
     inputs,
     load_config,
 )
+from hafc_jax.closed_loop._devices import batch_devices  # noqa: E402
 
 hafc_jax.enable_x64()  # float64 unless HAFC_JAX_X64=0
 
@@ -76,6 +94,18 @@ TARGETS = dict(
     flop_fraction_of_gemm=0.25,
 )
 R_VALUES = np.array([0.0, 1.0, 10.0, 100.0, 1000.0])
+
+
+def _git_state() -> dict:
+    """The commit measured and the package files that differ from it (work in progress)."""
+    import subprocess
+
+    def git(*a):
+        r = subprocess.run(["git", *a], cwd=ROOT, capture_output=True, text=True, check=False)
+        return r.stdout.strip() if r.returncode == 0 else None
+
+    dirty = git("status", "--porcelain", "--", "hafc_jax")
+    return dict(commit=git("rev-parse", "HEAD"), package_changes=(dirty or "").splitlines())
 
 
 def batch_params(config, n: int) -> RunParams:
@@ -177,7 +207,6 @@ def vector_field_flops(config, batch: int) -> dict:
 def bench(config, batches, repeats, single_runs, port_budget_s) -> tuple[list[dict], dict]:
     model = ng.port_model(config)
     steps = config.n_steps
-    fn = compiled_batch(config)
 
     p1 = jax.tree_util.tree_map(lambda a: a[0], batch_params(config, 1))
     with np.errstate(all="ignore"):
@@ -186,8 +215,12 @@ def bench(config, batches, repeats, single_runs, port_budget_s) -> tuple[list[di
         )
     print(f"  NumPy per-combination: one run {t_single:.2f} s ({steps} steps)", flush=True)
     rows, extra = [], {}
+    all_devices = batch_devices()
     for n in batches:
-        params = jax.device_put(batch_params(config, n))
+        # a batch that does not split evenly runs on one device (simulate_batch would pad it)
+        devices = all_devices if n % len(all_devices) == 0 else all_devices[:1]
+        fn = compiled_batch(config, devices)
+        params = batch_params(config, n)
         args = inputs(config, params)  # tables, vector leaves, the trims (host side)
         t0 = time.perf_counter()
         lowered = fn.lower(*args[:2], params, args[2])
@@ -207,10 +240,12 @@ def bench(config, batches, repeats, single_runs, port_budget_s) -> tuple[list[di
             t0 = time.perf_counter()
             port = ng.simulate_vectorised(config, model, params)
             first = time.perf_counter() - t0
-            n_more = min(repeats - 1, int(port_budget_s // max(first, 1e-9)))
-            t_vec, more, _ = _median_time(
-                lambda params=params: ng.simulate_vectorised(config, model, params), n_more
-            )
+            n_more = max(0, min(repeats - 1, int(port_budget_s // max(first, 1e-9))))
+            more = []
+            if n_more:
+                _, more, _ = _median_time(
+                    lambda params=params: ng.simulate_vectorised(config, model, params), n_more
+                )
         vec_times = [first, *more]
         t_vec = statistics.median(vec_times)
         agree = agreement(port, traj)
@@ -219,6 +254,7 @@ def bench(config, batches, repeats, single_runs, port_budget_s) -> tuple[list[di
             dict(
                 batch=n,
                 steps=steps,
+                devices=len(devices),
                 engine_lower_s=t_lower,
                 engine_compile_s=t_compile,
                 engine_run_s=t_eng,
@@ -238,7 +274,8 @@ def bench(config, batches, repeats, single_runs, port_budget_s) -> tuple[list[di
             )
         )
         print(
-            f"  batch {n:5d}: engine {t_eng:8.3f} s (compile {t_lower + t_compile:5.1f} s, "
+            f"  batch {n:5d} ({len(devices)} dev): engine {t_eng:8.3f} s "
+            f"(compile {t_lower + t_compile:5.1f} s, "
             f"{n * steps / t_eng:9.3g} run-steps/s), numpy vec {t_vec:8.2f} s "
             f"({n * steps / t_vec:9.3g}), per-comb {t_per:9.1f} s (extrap.), "
             f"max rel diff {agree['max_rel']:.1e} ({agree['worst_metric']}), "
@@ -252,14 +289,15 @@ def bench(config, batches, repeats, single_runs, port_budget_s) -> tuple[list[di
 
 def _table(rows) -> str:
     head = (
-        "| batch | engine compile s | engine run s | engine run-steps/s | engine us/run-step "
+        "| batch (devices) | engine compile s | engine run s | engine run-steps/s "
+        "| engine us/run-step "
         "| NumPy vec s | NumPy vec run-steps/s | NumPy per-comb s (extrap.) | engine / vec "
         "| engine / per-comb | max rel diff | statuses equal |"
     )
-    lines = [head, "|" + "---|" * 12]
+    lines = [head, "|" + "---|" * 12]  # batch column: B (devices)
     for r in rows:
         lines.append(
-            f"| {r['batch']} | {r['engine_lower_s'] + r['engine_compile_s']:.1f} "
+            f"| {r['batch']} ({r['devices']}) | {r['engine_lower_s'] + r['engine_compile_s']:.1f} "
             f"| {r['engine_run_s']:.3f} | {r['engine_run_steps_per_s']:.3g} "
             f"| {r['engine_us_per_run_step']:.2f} "
             f"| {r['numpy_vectorised_s']:.2f} | {r['numpy_vectorised_run_steps_per_s']:.3g} "
@@ -282,6 +320,10 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--port-budget", type=float, default=120.0,
         help="seconds of further NumPy vectorised repeats per batch after the first run",
+    )  # fmt: skip
+    ap.add_argument(
+        "--devices", type=int, default=None,
+        help="host devices the engine splits a batch over (default: hafc's, one per core)",
     )  # fmt: skip
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
@@ -317,6 +359,7 @@ def main(argv=None) -> int:
         jaxlib=getattr(__import__("jaxlib"), "__version__", None),
         backend=jax.default_backend(),
         devices=[str(d) for d in jax.devices()],
+        batch_devices=len(batch_devices()),
         cpu_count=os.cpu_count(),
         load_average_start=os.getloadavg(),
         x64=bool(jax.config.jax_enable_x64),
@@ -325,6 +368,7 @@ def main(argv=None) -> int:
         dt=config.dt,
         steps=config.n_steps,
         repeats=repeats,
+        git=_git_state(),
     )
     print(
         f"{host}: jax {jax.__version__} on {jax.default_backend()} ({os.cpu_count()} CPUs, "

@@ -148,7 +148,7 @@ class Lookup:
             weights = wk if weights is None else weights * wk
             base = base + i * self.strides[k]
         values = self.flat[np.asarray(base)[..., None] + self.offsets]  # (..., 2^d, n_out)
-        out = np.einsum("...c,...co->...o", weights, values)
+        out = np.matmul(weights[..., None, :], values)[..., 0, :]
         return out.reshape(out.shape[:-1] + self.out_shape)
 
 
@@ -350,7 +350,7 @@ def _kron(u, v):
 
 
 def _matvec(M, v):
-    return np.einsum("...ij,...j->...i", M, v)
+    return np.matmul(M, v[..., None])[..., 0]
 
 
 def _norm(x, axes):
@@ -529,7 +529,7 @@ def vector_field(m: GTMPortModel, z, command, on: float, in_window: float, p):
     A1h, A2h, Bh = m.A1s + dA1, m.A2s + dA2, m.Bs + dB
 
     # inversion (3) with the guarded inverse (B^T B + floor^2 I)^-1 B^T
-    u_d = np.einsum("...k,...kj->...j", beta_d, W) if m.direct else np.zeros_like(omega)
+    u_d = np.matmul(beta_d[..., None, :], W)[..., 0, :] if m.direct else np.zeros_like(omega)
     omega_dot_d = d_omega_m + u_e - u_d
     rhs = omega_dot_d - _matvec(A1h, omega) - _matvec(A2h, x)
     BhT = np.swapaxes(Bh, -1, -2)
@@ -566,10 +566,11 @@ def vector_field(m: GTMPortModel, z, command, on: float, in_window: float, p):
     eps = omega_dot_hat - _matvec(m.A1s, omega) - _matvec(m.A2s, x) - _matvec(m.Bs, surf_dev)
     RT = _matvec(R, Theta)
     m2 = 1.0 + np.sum(Theta * RT, -1)
-    err = np.einsum("...k,...ki->...i", Theta, Phi) - eps
+    err = np.matmul(Theta[..., None, :], Phi)[..., 0, :] - eps
     dPhi = -(RT[..., :, None] * err[..., None, :]) / m2[..., None, None]
+    # the engine symmetrises dR = 0.5 (dR + dR^T); RT_i RT_j / m2 is already symmetric to the
+    # bit (IEEE products commute), so the port leaves that pass out (NumPy's favour)
     dR = -(RT[..., :, None] * RT[..., None, :]) / m2[..., None, None]
-    dR = 0.5 * (dR + np.swapaxes(dR, -1, -2))
 
     # metric filters and quadratures
     elev_dev = applied[..., 1] - m.surfaces_trim[1]
