@@ -151,11 +151,43 @@ def child(job: dict) -> dict:
                     return run_blocks(exe, len(devices), (tables, v), (params, cn))
                 return exe(tables, v, params, cn)
 
+            side = None
+            if job.get("side_by_side") and blocked and len(devices) > 1:
+                # the one-device path in this process, timed alternately with the split one:
+                # both see the same load (the ratio the project's benchmarks report)
+                one = compiled_batch(s, devices[:1])
+                r1 = n // batch_blocks(1)
+                half = jax.tree_util.tree_map(lambda x, r=r1: x[:r], part)
+                t0 = time.perf_counter()
+                exe1 = one.lower(tables, vectors, *half).compile()
+                side = dict(compile_s=time.perf_counter() - t0, run_times_s=[])
+
+                def call1(exe1=exe1, params=params, cn=cn, tables=tables, v=vectors):
+                    return run_blocks(exe1, 1, (tables, v), (params, cn))
+
+                ref = jax.block_until_ready(call1())
             times, traj = [], None
             for _ in range(job["repeats"]):
+                if side is not None:
+                    t0 = time.perf_counter()
+                    jax.block_until_ready(call1())
+                    side["run_times_s"].append(time.perf_counter() - t0)
                 t0 = time.perf_counter()
                 traj = jax.block_until_ready(call())
                 times.append(time.perf_counter() - t0)
+            if side is not None:
+                side["run_s"] = statistics.median(side["run_times_s"])
+                side["ratio"] = statistics.median(
+                    a / b for a, b in zip(side["run_times_s"], times, strict=True)
+                )
+                side["bitwise_equal"] = all(
+                    np.asarray(a).tobytes() == np.asarray(b).tobytes()
+                    for a, b in zip(
+                        jax.tree_util.tree_leaves(jax.device_get(ref)),
+                        jax.tree_util.tree_leaves(jax.device_get(traj)),
+                        strict=True,
+                    )
+                )
             leaves = jax.tree_util.tree_flatten_with_path(jax.device_get(traj))[0]
             arrays = {jax.tree_util.keystr(p): np.asarray(v) for p, v in leaves}
             path = out_dir / f"{job['variant']}_{name}_{n}.npz"
@@ -174,6 +206,7 @@ def child(job: dict) -> dict:
                     run_steps_per_s=n * s.n_steps / t_run,
                     n_diverged=int(np.sum(np.asarray(traj.metrics.status) != 0)),
                     outputs=str(path),
+                    same_process_1dev=side,
                 )
             )
     return dict(
@@ -320,6 +353,7 @@ def main(argv=None) -> int:
             repeats=repeats,
             out_dir=tmp,
             timeout=args.timeout,
+            side_by_side=True,
         )
         for v in variants:
             res = run_child(v, job)
@@ -331,6 +365,13 @@ def main(argv=None) -> int:
                     f"load {res['load_before'][0]:.1f} -> {res['load_after'][0]:.1f}",
                     flush=True,
                 )
+                side = r.get("same_process_1dev")
+                if side:
+                    print(
+                        f"  {'':12s} same process, alternating: 1 device {side['run_s']:.3f} s, "
+                        f"ratio {side['ratio']:.2f}x, bitwise equal {side['bitwise_equal']}",
+                        flush=True,
+                    )
         all_equal = True
         for res in results.values():
             for r in res["rows"]:
@@ -350,13 +391,22 @@ def main(argv=None) -> int:
         summary["2dev_vs_1dev"] = {
             f"{r['config']}@{r['batch']}": r["speedup_vs_baseline"] for r in results["2dev"]["rows"]
         }
+        summary["2dev_vs_1dev_same_process"] = {
+            f"{r['config']}@{r['batch']}": r["same_process_1dev"]["ratio"]
+            for r in results["2dev"]["rows"]
+            if r.get("same_process_1dev")
+        }
         summary["target"] = 1.8
+        for r in results["2dev"]["rows"]:
+            if r.get("same_process_1dev"):
+                all_equal &= r["same_process_1dev"]["bitwise_equal"]
     summary["all_bitwise_equal"] = all_equal
     print()
     print(_table(results, configs, batches))
     print()
     print(
-        f"2 devices vs 1 (same batch): {summary.get('2dev_vs_1dev')}; target >= 1.8x; "
+        f"2 devices vs 1 (same batch), separate processes: {summary.get('2dev_vs_1dev')}; "
+        f"same process, alternating: {summary.get('2dev_vs_1dev_same_process')}; target >= 1.8x; "
         f"outputs bitwise equal to 1dev: {all_equal}; load {info['load_average_start']} -> "
         f"{info['load_average_end']}"
     )
