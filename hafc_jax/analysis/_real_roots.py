@@ -209,6 +209,15 @@ def _cubic_real(a, b, c, d):
     return [jnp.where(a == 0, qd, cu) for qd, cu in zip(quad, cub, strict=True)]
 
 
+def _in_range(xs, start, bound):
+    """The roots in ``(start, bound)``, ascending, as cascade endpoints: the others become
+    ``start`` (placed first) with ``found`` False, so the list stays nondecreasing."""
+    ok = [jnp.isfinite(x) & (x > start) & (x < bound) for x in xs]
+    vals = [jnp.where(o, x, -jnp.inf) for x, o in zip(xs, ok, strict=True)]
+    vals, ok = sort_ascending(vals, ok)
+    return [jnp.where(o, v, start) for v, o in zip(vals, ok, strict=True)], ok
+
+
 def _closed_form(cs):
     """Approximate real roots of a polynomial of length <= 4 (for starting points)."""
     if len(cs) == 3:
@@ -273,6 +282,12 @@ def nonnegative_roots(cs, strict, steps=None, polish=None):
             for c, f in zip(crit, found, strict=True):
                 near = jnp.abs(horner(levels[0], c)) <= _TANGENT * horner(s_abs, jnp.abs(c))
                 ambiguous = ambiguous | (f & near)
+        if j > 0 and len(levels[j]) == 3:
+            # critical points from the quadratic formula as they are: one that is off by
+            # rounding still separates the roots of r unless a root lies that close to it,
+            # which the tangency test flags
+            crit, found = _in_range(_quadratic_real(*levels[j]), start, bound)
+            continue
         guesses = _closed_form(levels[j])
         crit, found = _roots_in(levels[j], ends, polish if guesses else steps, guesses)
         # converged to the rounding level of the evaluation? (at every level: a critical
