@@ -81,7 +81,8 @@ min_delay_margin_s = {dm}
 # "al": the previous run's augmented Lagrangian with Adam (docs/tuning.md's first table).
 METHODS = {
     "sqp": ('method = "sqp"\nscan = 6\npatience = 3\ntol = 1e-3\nverify = 3', None),
-    "al": ("learning_rate = 0.06\npenalty = 10.0\nmultiplier_every = 3",
+    "al": ('method = "augmented_lagrangian"\nlearning_rate = 0.06\npenalty = 10.0\n'
+           "multiplier_every = 3",
            {"direct": ([30.0, 1e4], [0.4, 0.05]), "hybrid": ([30.0, 1e4], [1e3, 1.0])}),
 }  # fmt: skip
 
