@@ -3,7 +3,8 @@
 Run by hand (not a test)::
 
     python benchmarks/margins_speed.py            # a few minutes on 2 busy cores
-    python benchmarks/margins_speed.py --quick    # under 30 s (CI smoke-runs it)
+    python benchmarks/margins_speed.py --quick    # under 30 s (CI smoke-runs it): B = 256,
+                                                  # 60 python-control systems, no "eig" row
 
 In one process, for each set of loops and batch size:
 
@@ -117,7 +118,8 @@ def _median_time(fn, repeats):
 
 
 def _tfs(nums, dens):
-    return [control.tf(np.trim_zeros(a, "f"), np.trim_zeros(b, "f")) for a, b in zip(nums, dens)]
+    pairs = zip(nums, dens, strict=True)
+    return [control.tf(np.trim_zeros(a, "f"), np.trim_zeros(b, "f")) for a, b in pairs]
 
 
 def _reference(tfs):
@@ -143,7 +145,7 @@ def _agreement(ours, ref):
     return float(np.max(rel[finite], initial=0.0)), int(pattern.sum())
 
 
-def bench(name, nums, dens, sizes, repeats, n_ref):
+def bench(name, nums, dens, sizes, repeats, n_ref, with_eig=True):
     rows = []
     for size in sizes:
         num, den = nums[:size], dens[:size]
@@ -151,8 +153,10 @@ def bench(name, nums, dens, sizes, repeats, n_ref):
         jax.block_until_ready(M.margins(num, den))
         first = time.perf_counter() - t0
         t_auto, _ = _median_time(lambda num=num, den=den: M.margins(num, den), repeats)
-        jax.block_until_ready(M.margins(num, den, "eig"))
-        t_eig, _ = _median_time(lambda num=num, den=den: M.margins(num, den, "eig"), repeats)
+        t_eig = np.nan
+        if with_eig:
+            jax.block_until_ready(M.margins(num, den, "eig"))
+            t_eig, _ = _median_time(lambda num=num, den=den: M.margins(num, den, "eig"), repeats)
         flagged = float(np.mean(M.margins_flagged(num, den)))
         # the python-control loop over the first n_ref systems of the batch
         k = min(n_ref, size)
@@ -177,8 +181,9 @@ def bench(name, nums, dens, sizes, repeats, n_ref):
         )  # fmt: skip
         rows.append(row)
         print(
-            f"  {name:8s} B={size:6d}  {row['loops_per_s']:9.3g}/s  (eig {row['eig_loops_per_s']:8.3g}"
-            f"/s)  python-control {row['python_control_loops_per_s']:7.3g}/s  "
+            f"  {name:8s} B={size:6d}  {row['loops_per_s']:9.3g}/s  "
+            f"(eig {row['eig_loops_per_s']:8.3g}/s)  "
+            f"python-control {row['python_control_loops_per_s']:7.3g}/s  "
             f"ratio {row['ratio_vs_python_control']:7.0f}x  flagged {flagged:.4f}  "
             f"max rel diff {worst:.1e} ({pattern} pattern)  first call {first:.2f} s",
             flush=True,
@@ -218,13 +223,13 @@ def main(argv=None) -> int:
     ap.add_argument("--reference", type=int, default=None, help="python-control systems/size")
     ap.add_argument("--out", type=Path, default=HERE / "results" / "margins_speed.json")
     args = ap.parse_args(argv)
-    sizes = [256, 4096] if args.quick else [256, 4096, 65536]
+    sizes = [256] if args.quick else [256, 4096, 65536]
     if args.sizes:
         sizes = [int(s) for s in args.sizes.split(",")]
     if min(sizes) < 1:
         ap.error("batch sizes must be positive")
     repeats = args.repeats or (3 if args.quick else 7)
-    n_ref = args.reference or (100 if args.quick else 400)
+    n_ref = args.reference or (60 if args.quick else 400)
     info = dict(
         platform=platform.platform(), python=platform.python_version(), numpy=np.__version__,
         jax=jax.__version__, control=control.__version__, backend=jax.default_backend(),
@@ -244,7 +249,7 @@ def main(argv=None) -> int:
     rows = []
     for name, (nums, dens) in sets.items():
         use = [s for s in sizes if s <= nums.shape[0]]
-        rows += bench(name, nums, dens, use, repeats, n_ref)
+        rows += bench(name, nums, dens, use, repeats, n_ref, with_eig=not args.quick)
     recompile = recompile_check(*sets["paper"])
     info["load_average_end"] = os.getloadavg()
     worst = max(r["max_rel_diff"] for r in rows)

@@ -506,16 +506,23 @@ def margins(num, den, method="auto"):
         method = "eig"
     m, flagged = _run(*_padded(num, den, bucket_size(size)), "eig" if method == "eig" else "fast")
     idx = np.flatnonzero(np.asarray(flagged)[:size]) if method == "auto" else np.zeros(0, int)
-    if size == m.gain_margin.shape[0] and batch == (size,) and not idx.size:
-        return m  # a full bucket, nothing to recompute: no copy
-    m = [np.asarray(a)[:size] for a in m]  # views of the CPU buffers
-    if idx.size:
-        sub, _ = _run(*_padded(num[idx], den[idx], bucket_size(idx.size)), "eig")
-        m = [a.copy() for a in m]
-        for a, b in zip(m, sub, strict=True):
-            a[idx] = np.asarray(b)[: idx.size]
+    if idx.size:  # recompute the flagged systems by eigenvalues, scatter them back (jitted)
+        sub_size = bucket_size(idx.size)
+        sub, _ = _run(*_padded(num[idx], den[idx], sub_size), "eig")
+        where = np.full(sub_size, m.gain_margin.shape[0])  # padding rows: out of range, dropped
+        where[: idx.size] = idx
+        with jax.default_device(cpu_device()):
+            m = _scatter(m, sub, jax.device_put(where, cpu_device()))
+    if size == m.gain_margin.shape[0] and batch == (size,):
+        return m  # a full bucket: no copy
     cpu = cpu_device()
-    return Margins(*(jax.device_put(a.reshape(batch + a.shape[1:]), cpu) for a in m))
+    return Margins(*(jax.device_put(np.asarray(a)[:size].reshape(batch + a.shape[1:]), cpu)
+                     for a in m))  # fmt: skip
+
+
+@jax.jit
+def _scatter(m, sub, where):
+    return Margins(*(a.at[where].set(b, mode="drop") for a, b in zip(m, sub, strict=True)))
 
 
 def margins_flagged(num, den):
