@@ -33,10 +33,16 @@ histories) of every variant is compared byte for byte with ``1dev``'s; the exit 
 unless every variant on ``simulate_batch``'s path (all but ``1dev-whole`` and ``2dev-gspmd``)
 is equal.
 
-Every ratio is a time of ``1dev`` over the variant's, the same batch, run minutes apart in
-another process: on a shared machine the load moves in between, so the load average is
-recorded before and after each child. Prints a table and writes JSON to
-benchmarks/results/device_scaling_<host>.json.
+Every "vs 1dev" ratio is a time of ``1dev`` over the variant's, the same batch, run minutes
+apart in another process: on a shared machine the load moves in between, so the load average
+is recorded before and after each child. The ``2dev`` child also runs the one-device path in
+its own process, alternating call by call with the split one (``same_process_1dev``: the
+ratio of the two under the same load, and a bitwise check). "cores busy" is the process's CPU
+time (all threads) over the wall time of a call: about 1 for one core kept busy, 2 for two.
+"parallel capacity" (before each child) is 2 x the time of one pure-Python spin over the time
+of two at once in two processes: about 2 on an idle 2-core machine, about 1 when other users
+hold a core; no 2-device speed-up above it can be measured at that moment.
+Prints a table and writes JSON to benchmarks/results/device_scaling_<host>.json.
 """
 
 from __future__ import annotations
@@ -78,6 +84,30 @@ BASELINE = "1dev"
 
 def load() -> list[float]:
     return [round(x, 2) for x in os.getloadavg()]
+
+
+def _spin(n: int) -> float:
+    t0 = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i
+    return time.perf_counter() - t0
+
+
+def parallel_capacity(n: int = 5_000_000) -> float:
+    """How many cores two busy processes get now: 2 x (one spin alone) / (two at once). About
+    2 on an idle 2-core machine, about 1 when the other users keep a core busy: the ceiling
+    of any 2-device speed-up measured at that moment."""
+    import multiprocessing as mp
+
+    alone = min(_spin(n) for _ in range(2))
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        pool.map(_spin, [n // 10, n // 10])  # start-up outside the timing
+        t0 = time.perf_counter()
+        pool.map(_spin, [n, n])
+        both = time.perf_counter() - t0
+    return round(2 * alone / both, 2)
 
 
 # ----------------------------------------------------------------------------- child process
@@ -166,17 +196,23 @@ def child(job: dict) -> dict:
                     return run_blocks(exe1, 1, (tables, v), (params, cn))
 
                 ref = jax.block_until_ready(call1())
-            times, traj = [], None
+            # process CPU time (all threads) over wall time: the cores a call kept busy
+            times, cores, traj = [], [], None
             for _ in range(job["repeats"]):
                 if side is not None:
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.process_time()
                     jax.block_until_ready(call1())
                     side["run_times_s"].append(time.perf_counter() - t0)
-                t0 = time.perf_counter()
+                    side.setdefault("cores_busy", []).append(
+                        (time.process_time() - c0) / side["run_times_s"][-1]
+                    )
+                t0, c0 = time.perf_counter(), time.process_time()
                 traj = jax.block_until_ready(call())
                 times.append(time.perf_counter() - t0)
+                cores.append((time.process_time() - c0) / times[-1])
             if side is not None:
                 side["run_s"] = statistics.median(side["run_times_s"])
+                side["cores_busy"] = statistics.median(side["cores_busy"])
                 side["ratio"] = statistics.median(
                     a / b for a, b in zip(side["run_times_s"], times, strict=True)
                 )
@@ -204,6 +240,7 @@ def child(job: dict) -> dict:
                     run_s=t_run,
                     run_times_s=times,
                     run_steps_per_s=n * s.n_steps / t_run,
+                    cores_busy=statistics.median(cores),
                     n_diverged=int(np.sum(np.asarray(traj.metrics.status) != 0)),
                     outputs=str(path),
                     same_process_1dev=side,
@@ -229,6 +266,7 @@ def run_child(variant: str, job: dict) -> dict:
     env["XLA_FLAGS"] = " ".join(x for x in (env.get("XLA_FLAGS", ""), flags) if x)
     env.setdefault("JAX_PLATFORMS", "cpu")
     with tempfile.NamedTemporaryFile("r", suffix=".json") as fh:
+        capacity = parallel_capacity()
         before = load()
         t0 = time.perf_counter()
         cmd = [sys.executable, __file__, "--child", json.dumps(job), "--child-out", fh.name]
@@ -246,7 +284,13 @@ def run_child(variant: str, job: dict) -> dict:
             sys.stderr.write(proc.stdout + proc.stderr)
             raise SystemExit(f"variant {variant} failed (exit {proc.returncode})")
         result = json.loads(Path(fh.name).read_text())
-    result.update(variant=variant, wall_s=wall, load_before=before, load_after=load())
+    result.update(
+        variant=variant,
+        wall_s=wall,
+        load_before=before,
+        load_after=load(),
+        parallel_capacity_before=capacity,
+    )
     return result
 
 
@@ -263,9 +307,9 @@ def _bitwise_equal(a_path: str, b_path: str) -> tuple[bool, list[str]]:
 
 def _table(results: dict, configs, batches) -> str:
     lines = [
-        "| config | B | variant | run s | run-steps/s | vs 1dev | compile s | bitwise = 1dev "
-        "| load before/after |",
-        "|" + "---|" * 9,
+        "| config | B | variant | run s | run-steps/s | vs 1dev | cores busy | compile s "
+        "| bitwise = 1dev | load before/after | parallel capacity |",
+        "|" + "---|" * 11,
     ]
     for c in configs:
         for n in batches:
@@ -274,9 +318,11 @@ def _table(results: dict, configs, batches) -> str:
                 r = _row(res, c, n)
                 lines.append(
                     f"| {c} | {n} | {v} | {r['run_s']:.3f} | {r['run_steps_per_s']:.3g} "
-                    f"| {base['run_s'] / r['run_s']:.2f}x | {r['compile_s']:.1f} "
+                    f"| {base['run_s'] / r['run_s']:.2f}x | {r['cores_busy']:.2f} "
+                    f"| {r['compile_s']:.1f} "
                     f"| {'yes' if r.get('bitwise_equal_baseline', True) else 'NO'} "
-                    f"| {res['load_before'][0]:.1f}/{res['load_after'][0]:.1f} |"
+                    f"| {res['load_before'][0]:.1f}/{res['load_after'][0]:.1f} "
+                    f"| {res['parallel_capacity_before']:.2f} |"
                 )
     return "\n".join(lines)
 
@@ -326,6 +372,7 @@ def main(argv=None) -> int:
     host = socket.gethostname()
     info = dict(
         host=host,
+        parallel_capacity_start=parallel_capacity(),
         platform=platform.platform(),
         python=platform.python_version(),
         cpu_count=os.cpu_count(),
@@ -369,7 +416,8 @@ def main(argv=None) -> int:
                 if side:
                     print(
                         f"  {'':12s} same process, alternating: 1 device {side['run_s']:.3f} s, "
-                        f"ratio {side['ratio']:.2f}x, bitwise equal {side['bitwise_equal']}",
+                        f"ratio {side['ratio']:.2f}x, cores busy {side['cores_busy']:.2f} vs "
+                        f"{r['cores_busy']:.2f}, bitwise equal {side['bitwise_equal']}",
                         flush=True,
                     )
         all_equal = True
@@ -386,6 +434,7 @@ def main(argv=None) -> int:
             for r in res["rows"]:
                 r.pop("outputs")
     info["load_average_end"] = load()
+    info["parallel_capacity_end"] = parallel_capacity()
     summary = {}
     if "2dev" in results:
         summary["2dev_vs_1dev"] = {
@@ -408,7 +457,8 @@ def main(argv=None) -> int:
         f"2 devices vs 1 (same batch), separate processes: {summary.get('2dev_vs_1dev')}; "
         f"same process, alternating: {summary.get('2dev_vs_1dev_same_process')}; target >= 1.8x; "
         f"outputs bitwise equal to 1dev: {all_equal}; load {info['load_average_start']} -> "
-        f"{info['load_average_end']}"
+        f"{info['load_average_end']}; parallel capacity {info['parallel_capacity_start']} -> "
+        f"{info['parallel_capacity_end']} (2 = both cores free)"
     )
     out = args.out or HERE / "results" / f"device_scaling_{host}.json"
     if args.quick and args.out is None:
