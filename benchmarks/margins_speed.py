@@ -15,7 +15,9 @@ In one process, for each set of loops and batch size:
    system: the method before issue 10), for the record.
 2. python-control: ``control.stability_margins(sys)`` in a Python loop over ``--reference``
    systems of the same batch, the transfer functions built beforehand (not timed: the
-   conservative baseline); loops/s is that count over the loop's time.
+   conservative baseline), in ``--repeats`` chunks, each timed right after one of the
+   ``margins`` repeats of 1. (interleaved, so a change of load on the shared machine hits both
+   sides); loops/s is the median over the chunks.
 3. Agreement on those systems: gain and phase margins and their frequencies from that call, the
    delay margin and its frequency from ``returnall`` (MATLAB allmargin's convention, as
    tests/test_analysis_margins.py); the maximum relative difference over finite margins, and the
@@ -152,21 +154,29 @@ def bench(name, nums, dens, sizes, repeats, n_ref, with_eig=True):
         t0 = time.perf_counter()
         jax.block_until_ready(M.margins(num, den))
         first = time.perf_counter() - t0
-        t_auto, _ = _median_time(lambda num=num, den=den: M.margins(num, den), repeats)
+        # python-control over the first n_ref systems, in `repeats` chunks interleaved with
+        # the margins() repeats (so a change of machine load hits both sides alike)
+        k = min(n_ref, size)
+        tfs = _tfs(num[:k], den[:k])
+        chunks = [c for c in np.array_split(np.arange(k), repeats) if c.size]
+        t_jax, pc_rates = [], []
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for chunk in chunks:
+                t0 = time.perf_counter()
+                jax.block_until_ready(M.margins(num, den))
+                t_jax.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                for i in chunk:
+                    control.stability_margins(tfs[i])
+                pc_rates.append(chunk.size / (time.perf_counter() - t0))
+        t_auto = statistics.median(t_jax)
+        pc_rate = statistics.median(pc_rates)
         t_eig = np.nan
         if with_eig:
             jax.block_until_ready(M.margins(num, den, "eig"))
             t_eig, _ = _median_time(lambda num=num, den=den: M.margins(num, den, "eig"), repeats)
         flagged = float(np.mean(M.margins_flagged(num, den)))
-        # the python-control loop over the first n_ref systems of the batch
-        k = min(n_ref, size)
-        tfs = _tfs(num[:k], den[:k])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            t0 = time.perf_counter()
-            for sys_ in tfs:
-                control.stability_margins(sys_)
-            t_pc = time.perf_counter() - t0
         ref = _reference(tfs)
         m = M.margins(num[:k], den[:k])
         ours = np.stack([np.asarray(getattr(m, f)) for f in FIELDS], -1)
@@ -174,8 +184,8 @@ def bench(name, nums, dens, sizes, repeats, n_ref, with_eig=True):
         row = dict(
             set=name, batch=size, first_call_s=first, median_s=t_auto,
             loops_per_s=size / t_auto, eig_loops_per_s=size / t_eig,
-            python_control_loops_per_s=k / t_pc, python_control_systems=k,
-            ratio_vs_python_control=(size / t_auto) / (k / t_pc),
+            python_control_loops_per_s=pc_rate, python_control_systems=k,
+            ratio_vs_python_control=(size / t_auto) / pc_rate,
             fast_vs_eig=t_eig / t_auto, flagged_fraction=flagged,
             max_rel_diff=worst, pattern_mismatches=pattern,
         )  # fmt: skip
