@@ -67,6 +67,30 @@ def shard_batch(fn: Callable, devices: Sequence) -> Callable:
     return jax.jit(mapped, in_shardings=(r, r, s, s), out_shardings=s)
 
 
+# Rows computed together on one device: larger batches run as a sequence of chunks of this many
+# rows (a vmap inside a ``lax.map``). The loop's state for a chunk stays in cache for the whole
+# horizon; a 1024-row vmap leaves it (measured: the hybrid RLS GTM loop's CPU time per run-step
+# 24.6 us as one 1024-row vmap, 16.8 us as 64-row chunks, 17.5 us for 256 rows as 64-row chunks;
+# docs/benchmarks.md, "What each change bought").
+ROW_CHUNK = 64
+
+
+def row_chunked(fn: Callable, chunk: int = ROW_CHUNK) -> Callable:
+    """``fn(shared_a, shared_b, row_c, row_d)`` of one row, over a batch of rows (the leading
+    axis of the last two arguments) ``chunk`` rows at a time: ``jax.vmap`` for a batch of at
+    most ``chunk`` rows, else ``jax.lax.map(..., batch_size=chunk)`` (a remainder runs as one
+    smaller vmap). A row's numbers depend on the chunking (the rounding of XLA's row reductions,
+    see above), which is the same for the same block on 1 or 2 devices."""
+    one = jax.vmap(fn, in_axes=(None, None, 0, 0))
+
+    def batched(a, b, c, d):
+        if leading_size((c, d)) <= chunk:
+            return one(a, b, c, d)
+        return jax.lax.map(lambda cd: fn(a, b, *cd), (c, d), batch_size=chunk)
+
+    return batched
+
+
 def batch_blocks(n_devices: int) -> int:
     """How many equal blocks a batch is computed as on ``n_devices`` devices."""
     return math.lcm(max(1, n_devices), REPRODUCIBLE_BLOCKS)

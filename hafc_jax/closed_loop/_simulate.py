@@ -23,7 +23,7 @@ from ..plant.linear import LinearPlant
 from . import _controller as controller
 from ._config import ConfigError, SimConfig
 from ._delay import push
-from ._devices import batch_devices, run_blocks, shard_batch
+from ._devices import batch_devices, row_chunked, run_blocks, shard_batch
 from ._loop import LoopState, Signals, StepContext, damage_level, initial_state, vector_field
 from ._metrics import (
     STATUS_DIVERGED,
@@ -215,7 +215,7 @@ def _compiled(s: Structure):
 @functools.lru_cache(maxsize=64)
 def _compiled_batch(s: Structure, devices: tuple):
     fn = functools.partial(_run_condition, s, plant_of(s))
-    return shard_batch(jax.vmap(fn, in_axes=(None, None, 0, 0)), devices)
+    return shard_batch(row_chunked(fn), devices)
 
 
 @functools.lru_cache(maxsize=64)
