@@ -1,0 +1,65 @@
+"""Run every benchmark, one process each: ``python benchmarks/run_all.py`` (the full studies,
+about an hour on 2 cores) or ``python benchmarks/run_all.py --quick`` (each script's smoke mode,
+what CI runs: a check that the scripts work, not a measurement; quick runs write no results).
+
+``--only a,b`` runs a subset (script names without ``.py``). Exit status 1 if any script fails;
+the summary names it. Results and their tables: docs/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+# (script, what it measures); step_profile needs the optional profiler converter (xprof) and is
+# run by hand; gradient_cost has no quick mode (its full run only, skipped by --quick)
+SCRIPTS = (
+    ("step_changes", "the GTM step with and without each optimisation"),
+    ("gtm_throughput", "GTM hybrid RLS: engine vs NumPy ports, flatness, flops vs GEMM peak"),
+    ("device_scaling", "1 vs 2 devices, bitwise equality"),
+    ("margins_speed", "batched margins vs python-control"),
+    ("float32", "float32 vs float64: throughput and metric error"),
+    ("sweep_throughput", "linear plant: engine vs NumPy ports; sweep memory"),
+    ("gradient_cost", "gradient cost over forward cost, memory per point"),
+    ("tuning_study", "hafc tune vs a brute-force grid"),
+    ("cluster_scaling", "Dask sweep scaling"),
+)
+NO_QUICK = ("gradient_cost",)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="every script's smoke mode (CI)")
+    ap.add_argument("--only", default="", help="comma-separated script names")
+    a = ap.parse_args(argv)
+    chosen = [s for s in SCRIPTS if not a.only or s[0] in a.only.split(",")]
+    if a.quick:
+        chosen = [s for s in chosen if s[0] not in NO_QUICK]
+    unknown = set(filter(None, a.only.split(","))) - {s[0] for s in SCRIPTS}
+    if unknown:
+        print(f"run_all: unknown benchmark(s): {', '.join(sorted(unknown))}", file=sys.stderr)
+        return 2
+    summary = []
+    for name, what in chosen:
+        cmd = [sys.executable, str(HERE / f"{name}.py")] + (["--quick"] if a.quick else [])
+        print(f"== {name}: {what}", flush=True)
+        t0 = time.perf_counter()
+        rc = subprocess.run(cmd).returncode
+        summary.append((name, rc, time.perf_counter() - t0))
+    print("\n| benchmark | exit | wall s |\n|---|---|---|")
+    for name, rc, t in summary:
+        print(f"| {name} | {rc} | {t:.0f} |")
+    failed = [name for name, rc, _ in summary if rc != 0]
+    if failed:
+        print(f"run_all: failed: {', '.join(failed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
