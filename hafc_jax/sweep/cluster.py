@@ -295,6 +295,9 @@ def _open_client(cluster):
             processes=True,
             dashboard_address=":0",  # a free port (8787 may be another user's)
             silence_logs=logging.ERROR,
+            # one JAX device per one-thread worker: the N workers are the parallelism (a worker
+            # inheriting hafc's one-host-device-per-core default would oversubscribe the cores)
+            env={"HAFC_JAX_DEVICES": "1", "JAX_NUM_CPU_DEVICES": "1"},
         )
         client = distributed.Client(lc)
 
