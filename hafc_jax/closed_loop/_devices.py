@@ -11,11 +11,11 @@ differs in its last bit between 128 and 256 rows), so a batch is always computed
 ``batch_blocks(n_devices)`` = lcm(n_devices, REPRODUCIBLE_BLOCKS) equal blocks by one
 compiled program of one block per device, called once per group of blocks (``run_blocks``).
 With REPRODUCIBLE_BLOCKS = 2, one device runs a batch as two half-batches in turn and two
-devices run the halves side by side: the same program on the same rows, the same bytes
-(tests/test_devices.py compares 1 and 2 host devices bitwise). Open: the two-device (SPMD)
-compilation of the GTM hybrid RLS run differs from the one-device one in ``final.Phi``'s yaw
-column by up to 4e-15 relative (benchmarks/device_scaling.py reports it). Device counts with
-another lcm (4 devices: 4 blocks) agree to rounding only.
+devices run the halves side by side: the same program on the same rows, the same bytes on
+the linear plant (tests/test_devices.py compares 1 and 2 host devices bitwise). Open: on the
+GTM over 1.5-2 s every output differs between 1 and 2 host devices at the rounding level
+(<= 3.5e-15 relative; docs/design.md, benchmarks/device_scaling.py reports it). Device counts
+with another lcm (4 devices: 4 blocks) agree to rounding only.
 
 On a CPU JAX sees one device unless told otherwise before it starts; ``hafc``'s entry point asks
 for one host device per available core (``hafc_jax.host_devices``, through JAX's
@@ -34,7 +34,7 @@ from ..host_devices import requested_devices
 
 BATCH_AXIS = "batch"
 # Every batch is computed as a multiple of this many equal blocks, whatever the device count
-# (see the module docstring): 1 and 2 devices give the same bytes.
+# (see the module docstring): 1 and 2 devices run the same block program.
 REPRODUCIBLE_BLOCKS = 2
 
 
