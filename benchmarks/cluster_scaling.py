@@ -76,6 +76,7 @@ def task_stats(report, wall: float) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="a smaller grid")
+    ap.add_argument("--out", type=Path, default=None, help="JSON path (default results/)")
     ap.add_argument("--n-gamma", type=int, default=None)
     ap.add_argument("--n-mu", type=int, default=4)
     ap.add_argument("--duration", type=float, default=4.0, help="seconds flown per run")
@@ -200,7 +201,7 @@ def main() -> int:
         print(f"  {key:26}" + "".join(f"{v['warm'][key]:14.3f}" for v in w.values()))
     if "speedup_2_vs_1_warm" in res:
         print(f"speed-up 2 vs 1 worker (warm): {res['speedup_2_vs_1_warm']:.2f}x")
-    out = ROOT / "benchmarks" / "results" / f"cluster_scaling_{res['host']}.json"
+    out = args.out or ROOT / "benchmarks" / "results" / f"cluster_scaling_{res['host']}.json"
     out.write_text(json.dumps(res, indent=2) + "\n")
     print(f"wrote {out}")
     return 0

@@ -1,6 +1,7 @@
 """Run every benchmark, one process each: ``python benchmarks/run_all.py`` (the full studies,
 about an hour on 2 cores) or ``python benchmarks/run_all.py --quick`` (each script's smoke mode,
-what CI runs: a check that the scripts work, not a measurement; quick runs write no results).
+what CI runs: a check that the scripts work, not a measurement; quick runs write their results
+to a temporary folder, never over the committed ones).
 
 ``--only a,b`` runs a subset (script names without ``.py``). Exit status 1 if any script fails;
 the summary names it. Results and their tables: docs/benchmarks.md.
@@ -11,6 +12,7 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -30,6 +32,10 @@ SCRIPTS = (
     ("cluster_scaling", "Dask sweep scaling"),
 )
 NO_QUICK = ("gradient_cost",)
+# scripts that write results: in quick mode their --out goes to a temporary folder, so that a
+# smoke run never overwrites the committed results (step_changes and float32 write none then)
+WRITES = ("gtm_throughput", "device_scaling", "margins_speed", "sweep_throughput",
+          "tuning_study", "cluster_scaling")  # fmt: skip
 
 
 def main(argv=None) -> int:
@@ -45,8 +51,11 @@ def main(argv=None) -> int:
         print(f"run_all: unknown benchmark(s): {', '.join(sorted(unknown))}", file=sys.stderr)
         return 2
     summary = []
+    scratch = tempfile.mkdtemp(prefix="hafc_bench_quick_")
     for name, what in chosen:
         cmd = [sys.executable, str(HERE / f"{name}.py")] + (["--quick"] if a.quick else [])
+        if a.quick and name in WRITES:
+            cmd += ["--out", str(Path(scratch) / f"{name}.json")]
         print(f"== {name}: {what}", flush=True)
         t0 = time.perf_counter()
         rc = subprocess.run(cmd).returncode

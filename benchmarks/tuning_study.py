@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+FIG_DIR = ROOT / "docs" / "figures"  # the figures go beside the JSON (--out's folder)
 COMMON = """
 base = "{base}"
 [overrides]
@@ -210,8 +211,7 @@ def run_case(case, T, steps, dm, grids, out_dir, methods=("sqp", "al")):
         }  # fmt: skip
         if m == methods[0]:
             title = f"{case}: {m} tuner vs {finest}x{finest} grid, T = {T:g} s"
-            save(tune_figure(read_tune(path), title),
-                 ROOT / "docs" / "figures" / f"tuning_{case}.png")  # fmt: skip
+            save(tune_figure(read_tune(path), title), FIG_DIR / f"tuning_{case}.png")
     n_starts = {out["tuners"][m]["starts"] for m in methods}
     assert len(n_starts) == 1, "the cost accounting assumes one batch size"
     cost = measured_costs(spec0, n_starts.pop(), scan_sizes)
@@ -273,6 +273,8 @@ def main(argv=None):
     ap.add_argument("--skip-horizon", action="store_true", help="no 10 s / 20 s Gamma scan")
     ap.add_argument("--out", default=str(ROOT / "docs" / "figures" / "tuning_study.json"))
     args = ap.parse_args(argv)
+    global FIG_DIR
+    FIG_DIR = Path(args.out).parent
     grids = [int(g) for g in args.grids.split(",")]
     T, steps = (5.0, 5) if args.quick else (args.horizon, args.steps)
     if args.quick:
