@@ -263,7 +263,7 @@ def main(argv=None):
 
     hafc_jax.enable_x64()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="8 x 8 grid, 5 s, 5 steps (a check)")
+    ap.add_argument("--quick", action="store_true", help="8 x 8 grid, 8 s, 5 steps (a check)")
     ap.add_argument("--horizon", type=float, default=10.0)
     ap.add_argument("--steps", type=int, default=25)
     ap.add_argument("--grids", default="32,48", help="grid sizes (the finest is the map)")
@@ -276,7 +276,7 @@ def main(argv=None):
     global FIG_DIR
     FIG_DIR = Path(args.out).parent
     grids = [int(g) for g in args.grids.split(",")]
-    T, steps = (5.0, 5) if args.quick else (args.horizon, args.steps)
+    T, steps = (8.0, 5) if args.quick else (args.horizon, args.steps)  # verify needs >= 7.5 s
     if args.quick:
         grids = [8]
     import os
