@@ -72,37 +72,32 @@ def derivative(cs):
     return [c * (n - i) for i, c in enumerate(cs[:-1])]
 
 
-def nan_last(xs, *carry):
-    """Stable partition of a list of columns: nan entries moved to the end (odd-even
-    transposition network); ``carry`` lists are permuted alongside."""
+def _transposition_sort(xs, carry, swap_of):
+    """Odd-even transposition network over a list of columns: neighbours ``a, b`` swap where
+    ``swap_of(a, b)``; ``carry`` lists are permuted alongside. Stable for a strict order."""
     xs = list(xs)
     carry = [list(c) for c in carry]
     n = len(xs)
     for r in range(n):
         for i in range(r % 2, n - 1, 2):
             a, b = xs[i], xs[i + 1]
-            swap = jnp.isnan(a) & ~jnp.isnan(b)
+            swap = swap_of(a, b)
             xs[i], xs[i + 1] = jnp.where(swap, b, a), jnp.where(swap, a, b)
             for c in carry:
                 u, v = c[i], c[i + 1]
                 c[i], c[i + 1] = jnp.where(swap, v, u), jnp.where(swap, u, v)
     return (xs, *carry) if carry else xs
+
+
+def nan_last(xs, *carry):
+    """Stable partition of a list of columns: nan entries moved to the end; ``carry`` lists
+    are permuted alongside."""
+    return _transposition_sort(xs, carry, lambda a, b: jnp.isnan(a) & ~jnp.isnan(b))
 
 
 def sort_ascending(xs, *carry):
-    """Stable ascending sort of columns, nan last (odd-even transposition network)."""
-    xs = list(xs)
-    carry = [list(c) for c in carry]
-    n = len(xs)
-    for r in range(n):
-        for i in range(r % 2, n - 1, 2):
-            a, b = xs[i], xs[i + 1]
-            swap = (a > b) | (jnp.isnan(a) & ~jnp.isnan(b))
-            xs[i], xs[i + 1] = jnp.where(swap, b, a), jnp.where(swap, a, b)
-            for c in carry:
-                u, v = c[i], c[i + 1]
-                c[i], c[i + 1] = jnp.where(swap, v, u), jnp.where(swap, u, v)
-    return (xs, *carry) if carry else xs
+    """Stable ascending sort of columns, nan last."""
+    return _transposition_sort(xs, carry, lambda a, b: (a > b) | (jnp.isnan(a) & ~jnp.isnan(b)))
 
 
 def leading(cs):
