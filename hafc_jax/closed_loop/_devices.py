@@ -70,8 +70,8 @@ def shard_batch(fn: Callable, devices: Sequence) -> Callable:
 # Rows computed together on one device: larger batches run as a sequence of chunks of this many
 # rows (a vmap inside a ``lax.map``). The loop's state for a chunk stays in cache for the whole
 # horizon; a 1024-row vmap leaves it (measured: the hybrid RLS GTM loop's CPU time per run-step
-# 24.6 us as one 1024-row vmap, 16.8 us as 64-row chunks, 17.5 us for 256 rows as 64-row chunks;
-# docs/benchmarks.md, "What each change bought").
+# 24.6 us as one 1024-row vmap, 16.8 us as 64-row chunks, 17.5 us for 256 rows as 64-row chunks,
+# ad-hoc A/B runs; the benchmark that shows the flatness: benchmarks/gtm_throughput.py).
 ROW_CHUNK = 64
 
 
