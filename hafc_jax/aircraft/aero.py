@@ -84,9 +84,14 @@ def _elevator_and_stabilizer(aero, a, b, d_ele, alive, cells):
 
 def _clipped(cell: Located) -> Located:
     """The cell of a coordinate held inside the breakpoints, from the cell of the coordinate:
-    the same cell, the weight clipped to [0, 1] (exactly what a lookup at the clipped point
-    finds)."""
-    return Located(cell.i, jnp.clip(cell.t, 0.0, 1.0))
+    the same cells, the weights held in [0, 1] (exactly what a lookup at the clipped point
+    finds). Held by ``where``, not ``jnp.clip``: a weight of exactly 0 or 1 at an interior node
+    keeps its full derivative (``clip``'s is 1/2 at a tie)."""
+
+    def hold(t):
+        return jnp.where(t < 0.0, 0.0, jnp.where(t > 1.0, 1.0, t))
+
+    return Located(cell.i, hold(cell.t), cell.i_left, hold(cell.t_left))
 
 
 def _clip_to(table: Table, point: Array) -> Array:

@@ -31,10 +31,15 @@ from jax import Array
 
 
 class Located(NamedTuple):
-    """Where a coordinate falls on one breakpoint vector: cell ``i`` (int32) and weight ``t``."""
+    """Where a coordinate falls on one breakpoint vector: cell ``i`` (int32) and weight ``t``
+    (a node falls in the cell to its right), and the cell to its left, ``i_left``, ``t_left``
+    (the same cell except at an interior node, which is the right end, t = 1, of the cell to
+    its left; the symmetric derivative reads both)."""
 
     i: Array
     t: Array
+    i_left: Array
+    t_left: Array
 
 
 class Table(NamedTuple):
@@ -45,63 +50,85 @@ class Table(NamedTuple):
     data: Array
 
 
-def _locate(grid: Array, x: Array, clip: bool, side: str) -> Located:
-    """Cell index i (grid[i] <= x < grid[i+1] inside the range) and weight t in the cell."""
+def _locate(grid: Array, x: Array, clip: bool) -> Located:
+    """The cells of ``x`` on ``grid``: ``grid[i] <= x < grid[i+1]`` inside the range (a node
+    ``x == grid[j]`` falls in cell j, t = 0), and the cell to its left (cell j - 1, t = 1, at an
+    interior node; else the same)."""
     n = grid.shape[0]
     if clip:
         x = jnp.clip(x, grid[0], grid[-1])
-    # side='right': a node x == grid[j] falls in cell j (t = 0, right slope);
-    # side='left': it falls in cell j-1 (t = 1, left slope). The values agree.
-    i = jnp.searchsorted(grid, x, side=side, method="compare_all") - 1
+    i = jnp.searchsorted(grid, x, side="right", method="compare_all") - 1
     i = jnp.clip(i, 0, n - 2).astype(jnp.int32)
     lo = grid[i]
     t = (x - lo) / (grid[i + 1] - lo)
-    return Located(i, t)
+    i_left = jnp.where((t == 0) & (i > 0), i - 1, i)
+    lo_left = grid[i_left]
+    t_left = (x - lo_left) / (grid[i_left + 1] - lo_left)
+    return Located(i, t, i_left, t_left)
 
 
 def locate(grid: Array, x: Array, clip: bool = False) -> Located:
     """The cell of ``x`` on ``grid`` as ``interp`` finds it (a node falls in the cell to its
     right), to be shared by the lookups of several tables on the same breakpoints
     (``interp(..., located=...)``): one search instead of one per table."""
-    return _locate(grid, jnp.asarray(x), clip, "right")
+    return _locate(grid, jnp.asarray(x), clip)
 
 
-def _interp_side(grids, data, point, index, clip, side, located=None):
-    d, m = len(grids), len(index)
-    given = located if located is not None else (None,) * d
-    located = [
-        given[k] if given[k] is not None else _locate(grids[k], point[k], clip[k], side)
-        for k in range(d)
-    ]
-    # the cell's 2^d corners as one contiguous block (a dynamic slice, not 2^d gathers), then
-    # one linear interpolation per dimension: block[0] + t (block[1] - block[0]) written as
-    # (1 - t) block[0] + t block[1], exact at the nodes (t = 0 or 1)
-    start = [jnp.asarray(i, jnp.int32) for i in index] + [loc[0] for loc in located]
+def _corners(data, index, cells, weights):
+    """The interpolant in the given cells with the given weights: the cell's 2^d corners as one
+    contiguous block (a dynamic slice, not 2^d gathers), then one linear interpolation per
+    dimension, ``block[0] + t (block[1] - block[0])`` written as ``(1 - t) block[0] + t
+    block[1]``, exact at the nodes (t = 0 or 1)."""
+    d, m = len(cells), len(index)
+    start = [jnp.asarray(i, jnp.int32) for i in index] + list(cells)
     start += [jnp.int32(0)] * (data.ndim - d - m)
     size = (1,) * m + (2,) * d + data.shape[m + d :]
     block = jax.lax.dynamic_slice(data, start, size).reshape(size[m:])
-    for _, t in located:
+    for t in weights:
         block = (1.0 - t) * block[0] + t * block[1]
     return block
 
 
+def _located(grids, point, clip, located):
+    """Per dimension the cells of ``point[k]``: the shared ``located[k]`` where given, else one
+    search."""
+    given = located if located is not None else (None,) * len(grids)
+    return [
+        given[k] if given[k] is not None else _locate(grids[k], point[k], clip[k])
+        for k in range(len(grids))
+    ]
+
+
 @partial(jax.custom_jvp, nondiff_argnums=(5,))
 def _interp(grids, data, point, index, located, clip):
-    return _interp_side(grids, data, point, index, clip, "right", located)
+    cells = _located(grids, point, clip, located)
+    return _corners(data, index, [c.i for c in cells], [c.t for c in cells])
 
 
 @_interp.defjvp
 def _interp_jvp(clip, primals, tangents):
-    # ``located`` (the shared cells of the value) plays no part in the derivative: both sides'
-    # cells are found again from ``point``
-    grids, data, point, index, _ = primals
-    _, ddata, dpoint, _, _ = tangents
+    # The symmetric derivative: the mean of the JVPs in the right and the left cell of every
+    # dimension, both from the one search of the value (the shared ``located``, whose weights'
+    # tangents come with it, or a search here) -- per table only the slices and the lerps.
+    grids, data, point, index, located = primals
+    _, ddata, dpoint, _, dlocated = tangents
+    cells, dcells = [], []
+    for k in range(len(grids)):
+        if located is not None and located[k] is not None:
+            cells.append(located[k])
+            dcells.append(dlocated[k])
+        else:
+            c, dc = jax.jvp(partial(_locate, grids[k], clip=clip[k]), (point[k],), (dpoint[k],))
+            cells.append(c)
+            dcells.append(dc)
 
-    def side(s):
-        return lambda dat, p: _interp_side(grids, dat, p, index, clip, s)
+    def corners(ii, ts, dts):
+        return jax.jvp(lambda dat, *w: _corners(dat, index, ii, w), (data, *ts), (ddata, *dts))
 
-    y, dy_right = jax.jvp(side("right"), (data, point), (ddata, dpoint))
-    _, dy_left = jax.jvp(side("left"), (data, point), (ddata, dpoint))
+    y, dy_right = corners([c.i for c in cells], [c.t for c in cells], [c.t for c in dcells])
+    _, dy_left = corners(
+        [c.i_left for c in cells], [c.t_left for c in cells], [c.t_left for c in dcells]
+    )
     return y, 0.5 * (dy_right + dy_left)
 
 
@@ -119,9 +146,9 @@ def interp(
     of ``table.data`` in front of the gridded ones (e.g. the damage case of a table stacked per
     case), selected inside the same slice. located: per dimension, the ``locate`` of
     ``point[k]`` on ``table.grids[k]`` (with this lookup's clip) when the caller shares it with
-    other tables on the same breakpoints, or None; it sets the value only (the derivative is
-    found from ``point``), so it must be the locate of ``point[k]``. Returns an array of shape
-    ``data.shape[m + d:]``.
+    other tables on the same breakpoints, or None; it sets the value and, through its weights'
+    tangents, the derivative (``point[k]``'s tangent is not read again), so it must be the
+    locate of ``point[k]``. Returns an array of shape ``data.shape[m + d:]``.
     """
     d = len(table.grids)
     clip = (False,) * d if clip is None else tuple(bool(c) for c in clip)
