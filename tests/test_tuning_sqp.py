@@ -99,3 +99,17 @@ def test_trust_region_accepts_by_merit_and_shrinks_on_rejection():
     acc = st.update(trial, np.array([-5.0, -5.0]), g * 0 - 1, np.ones((2, 2)), zero_g,
                     np.array([False, False]), 0.3)  # fmt: skip
     assert not acc.any()
+
+
+def test_verify_raises_after_a_failure_then_bisects_the_bracket_once():
+    """tuner.next_limit: the limits of the checks ``verify`` makes (step 5%)."""
+    from hafc_jax.tuning.tuner import next_limit
+
+    assert next_limit([(0.05, True)], 0.05) is None  # held where predicted: no refinement
+    assert next_limit([(0.05, False)], 0.05) == pytest.approx(0.0525)
+    two_failures = [(0.05, False), (0.0525, False)]
+    assert next_limit(two_failures, 0.05) == pytest.approx(0.055125)
+    bracket = [(0.05, False), (0.0525, True)]
+    assert next_limit(bracket, 0.05) == pytest.approx(0.05125)  # the bracket's midpoint
+    assert next_limit([*bracket, (0.05125, True)], 0.05) is None  # 2.5%: fine enough
+    assert next_limit([*bracket, (0.05125, False)], 0.05) is None  # keeps the 0.0525 answer

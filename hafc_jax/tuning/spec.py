@@ -35,9 +35,11 @@
     verify = 0                      # > 0: with min_delay_margin_s, check the converged best by
                                     # one run with that pure delay (studies.prediction's
                                     # divergence test); if it is not stable, raise the
-                                    # predicted margin's limit by verify_step and go on;
-                                    # at most this many checks
-    verify_step = 0.05              # relative tightening per failed check
+                                    # predicted margin's limit by verify_step and go on; once
+                                    # a raised limit holds, bisect the bracket once (its
+                                    # midpoint; a failure there keeps the verified answer);
+                                    # at most this many checks (tuner.next_limit)
+    verify_step = 0.05              # relative raise of the limit after a failed check
     scan = 0                        # > 0: initial design, scan^n forward runs (one batch) at
                                     # the cell centres of the box choose the starts (instead
                                     # of `start` lists / random starts)

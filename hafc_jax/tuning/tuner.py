@@ -226,12 +226,15 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         stable = stable_at_delay(spec, best["params"], t.constraints[key])
         verify_runs += 1
         rounds.append({"limit": limits[key], "params": best["params"], "stable": stable,
-                       "iteration": len(rows)})  # fmt: skip
-        if stable or len(rounds) >= t.verify or len(rows) >= t.steps + 1:
-            break  # verified, or out of checks / steps: reported as it is
-        # the prediction was optimistic here: tighten the predicted margin's limit, go on
-        ratio = 1.0 / (1.0 + t.verify_step)
-        limits[key] /= ratio
+                       "iteration": len(rows), "best": best})  # fmt: skip
+        if len(rounds) >= t.verify or len(rows) >= t.steps + 1:
+            break  # out of checks / steps: reported as it is
+        new = next_limit([(r["limit"], r["stable"]) for r in rounds], t.verify_step)
+        if new is None:
+            break  # verified, and the bracket (if any) is as fine as verify_step / 2
+        # the prediction was optimistic (raise the limit) or a bracket is refined (lower it)
+        ratio = limits[key] / new
+        limits[key] = new
         best_so_far, since = np.inf, 0
         if t.method == "sqp":
             st.rescale(list(limits).index(key), ratio, t.trust_radius)
@@ -240,14 +243,38 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
             x = _optax(spec, evaluate, record, x, lo, hi, width, its)
     bar.close()
     hist = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
-    best = best_feasible(spec, hist, limits)
+    passed = [r for r in rounds if r["stable"]]
+    if rounds and not rounds[-1]["stable"] and passed:
+        # the last (refining) check failed: the answer is the last verified one, at its limit
+        limits[key] = passed[-1]["limit"]
+        best = dict(passed[-1]["best"])
+    else:
+        best = best_feasible(spec, hist, limits)
     if best is not None and rounds:
-        best["verified_stable_at_min_delay"] = bool(
-            rounds[-1]["stable"] and rounds[-1]["params"] == best["params"]
-        )
+        best["verified_stable_at_min_delay"] = any(r["params"] == best["params"] for r in passed)
     return {"history": hist, "best": best, "calls": len(rows), "starts": n_starts,
             "scan": scan, "limits": limits, "verify_runs": verify_runs,
             "verify_rounds": rounds}  # fmt: skip
+
+
+def next_limit(rounds: list[tuple[float, bool]], step: float) -> float | None:
+    """The predicted-margin limit of the next check of ``verify``, from the checks so far
+    (``(limit, stable)`` in order), or None to stop. No failure: None (the answer holds where
+    the prediction put it). A failure with no pass at a higher limit: that limit raised by
+    ``step`` (relative). A bracket, the highest failed limit below the lowest passed one above
+    it, wider than ``step / 2`` (relative): its midpoint (one bisection of a raise of ``step``;
+    the answer comes closer to the boundary the simulation allows). Else None."""
+    fails = [lim for lim, ok in rounds if not ok]
+    if not fails:
+        return None
+    lo = max(fails)
+    above = [lim for lim, ok in rounds if ok and lim > lo]
+    if not above:
+        return lo * (1.0 + step)
+    hi = min(above)
+    if (hi - lo) / lo <= 0.5 * step * (1.0 + 1e-9):
+        return None
+    return 0.5 * (lo + hi)
 
 
 def stable_at_delay(spec: TuneSpec, params: dict[str, float], delay_s: float) -> bool:
