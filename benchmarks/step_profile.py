@@ -127,12 +127,15 @@ def main(argv=None) -> int:
     for m in re.finditer(r"^\s+(?:ROOT )?%?([\w.\-]+) = .*?stack_frame_id=(\d+)", hlo, re.M):
         frame_of.setdefault(m.group(1), int(m.group(2)))
     shares = collections.Counter()
+    kernels = 0
     for e in events:
         if e["name"] in frame_of:  # a leaf operation of the compiled program
             shares[concern_of(chain(frame_of[e["name"]]))] += e["dur"]
+            kernels += 1
     total = sum(shares.values())
     law_name = "hybrid RLS" if a.hybrid else "direct"
     print(f"GTM {law_name}, B = {a.batch}, {config.n_steps} steps; load {os.getloadavg()}")
+    print(f"executed kernels per step: {kernels / config.n_steps:.0f}")
     print("| concern | share of the step's executed operations |\n|---|---|")
     for name, dur in shares.most_common():
         print(f"| {name} | {100 * dur / total:.1f}% |")

@@ -7,11 +7,14 @@ in the tuner's coordinates; forward runs batched 256 at a time) and their best f
 (status ok, predicted pitch delay margin at the plant input >= the limit); the tuners
 (``METHODS``: the trust-region SQP with a forward scan choosing its starts, and the previous
 augmented Lagrangian with Adam) and their best feasible points; everything checked by the
-analysis and by simulation (delay bisection of ``studies.prediction``). Costs in forward runs:
-a gradient point counted as its measured cost (seconds per point of the batched gradient call
-at the tuner's batch over seconds per run of a forward batch of 256, both compiled, measured in
-the same process), a scan run as a forward run at the scan's batch over one at 256. Every
-evaluation counts, rejected trials included; compilation is excluded for both sides. Also the
+analysis and by simulation (delay bisection of ``studies.prediction``). Costs in forward runs,
+two counts, every evaluation counted (rejected trials included), compilation excluded for both
+sides, all ratios measured in the same process (``measured_costs``): *wall-clock* -- a gradient
+point as the seconds per point of the batched gradient call at the tuner's batch over the
+seconds per run of a forward batch of 256 (the grid's), a scan run or a verification run as a
+forward run at its batch over one at 256; *same batch* (the issue's "count a gradient as its
+measured cost in forward runs") -- a gradient point as its seconds over those of a forward run
+at the same batch, every forward run as one. Also the
 horizon dependence of the unconstrained optimum (item 6): Gamma scans at 10 s and 20 s.
 
 ``nice python benchmarks/tuning_study.py [--quick]`` writes docs/figures/tuning_study.json,
@@ -79,9 +82,12 @@ min_delay_margin_s = {dm}
 # checks of the answer by one run at the constraint's delay, each failure tightening the
 # predicted margin's limit by 5% (verify was added after the first run of this study found the
 # converged direct answer, on the predicted boundary, unstable at 0.05 s in simulation).
+# "sqp1": the same from the scan's one best feasible point (starts = 1; both starts of "sqp"
+# ended at the same point in the study's first runs, and a batch-1 gradient call costs less).
 # "al": the previous run's augmented Lagrangian with Adam (docs/tuning.md's first table).
 METHODS = {
     "sqp": ('method = "sqp"\nscan = 6\npatience = 3\ntol = 1e-3\nverify = 3', None),
+    "sqp1": ('method = "sqp"\nscan = 6\nstarts = 1\npatience = 3\ntol = 1e-3\nverify = 3', None),
     "al": ('method = "augmented_lagrangian"\nlearning_rate = 0.06\npenalty = 10.0\n'
            "multiplier_every = 3",
            {"direct": ([30.0, 1e4], [0.4, 0.05]), "hybrid": ([30.0, 1e4], [1e3, 1.0])}),
@@ -99,10 +105,12 @@ def spec_text(case, T, steps, dm, method="sqp"):
                               start_gamma=sg, start_2=s2)  # fmt: skip
 
 
-def measured_costs(spec, n_points, batches, n_fwd=256):
+def measured_costs(spec, n_points, batches, n_fwd=256, repeats=5):
     """Seconds per point of the batched gradient call at ``n_points`` and seconds per run of a
-    forward batch at each size in ``batches`` and at ``n_fwd`` (the grid's), all compiled, the
-    best of 3, in one process: the ratios are what the cost accounting uses."""
+    forward batch (``simulate_batch``) at ``n_points``, at each size in ``batches`` and at
+    ``n_fwd`` (the grid's), all compiled, each the best of ``repeats`` taken in interleaved
+    rounds (a slow stretch of a shared machine then hits every size alike), in one process:
+    the ratios are what the cost accounting uses."""
     import jax
     import jax.numpy as jnp
 
@@ -116,16 +124,22 @@ def measured_costs(spec, n_points, batches, n_fwd=256):
     lo, hi = bounds_in_coords(spec)
     x = jnp.asarray(np.linspace(lo + 0.3 * (hi - lo), lo + 0.6 * (hi - lo), n_points))
     run, tables, vectors, cn = _run_batch(spec, cfg, n_points)
-    jax.block_until_ready(fn(x, run, tables, vectors, cn))
-    tg = min(_timed(lambda: fn(x, run, tables, vectors, cn)) for _ in range(3)) / n_points
-    fwd = {}
-    for nb in sorted({*batches, n_fwd}):
+    calls = {"gradient": lambda: fn(x, run, tables, vectors, cn)}
+    for nb in sorted({*batches, n_points, n_fwd}):
         b = stack_params([default_params(cfg)] * nb)
-        jax.block_until_ready(simulate_batch(cfg, b))
-        fwd[nb] = min(_timed(lambda b=b: simulate_batch(cfg, b)) for _ in range(3)) / nb
-    return {"gradient_s_per_point": tg, "gradient_batch": n_points,
+        calls[nb] = lambda b=b: simulate_batch(cfg, b)
+    for f in calls.values():
+        jax.block_until_ready(f())  # compiled before any timing
+    best = dict.fromkeys(calls, np.inf)
+    for _ in range(repeats):
+        for k, f in calls.items():
+            best[k] = min(best[k], _timed(f))
+    tg = best.pop("gradient") / n_points
+    fwd = {nb: t / nb for nb, t in best.items()}
+    return {"gradient_s_per_point": tg, "gradient_batch": n_points, "repeats": repeats,
             "forward_s_per_run": {str(k): v for k, v in fwd.items()},
             "gradient_over_forward": tg / fwd[n_fwd],
+            "gradient_over_forward_same_batch": tg / fwd[n_points],
             "forward_over_forward": {str(k): v / fwd[n_fwd] for k, v in fwd.items()}}  # fmt: skip
 
 
@@ -158,7 +172,7 @@ def _grid_best(spec, grid):
     }  # fmt: skip
 
 
-def run_case(case, T, steps, dm, grids, out_dir, methods=("sqp", "al")):
+def run_case(case, T, steps, dm, grids, out_dir, methods=("sqp", "sqp1", "al")):
     from hafc_jax.io.tune_store import TuneWriter, read_tune
     from hafc_jax.plotting import save
     from hafc_jax.plotting.tuning import tune_figure
@@ -212,16 +226,24 @@ def run_case(case, T, steps, dm, grids, out_dir, methods=("sqp", "al")):
         if m == methods[0]:
             title = f"{case}: {m} tuner vs {finest}x{finest} grid, T = {T:g} s"
             save(tune_figure(read_tune(path), title), FIG_DIR / f"tuning_{case}.png")
-    n_starts = {out["tuners"][m]["starts"] for m in methods}
-    assert len(n_starts) == 1, "the cost accounting assumes one batch size"
-    cost = measured_costs(spec0, n_starts.pop(), scan_sizes)
-    out["cost"] = cost
+    costs = {n: measured_costs(spec0, n, scan_sizes)
+             for n in sorted({tr["starts"] for tr in out["tuners"].values()})}  # fmt: skip
+    out["cost"] = costs[out["tuners"][methods[0]]["starts"]]
+    out["costs_by_batch"] = {str(n): c for n, c in costs.items()}
     for tr in out["tuners"].values():
+        cost = costs[tr["starts"]]
+        # wall-clock count: every evaluation at its measured seconds over those of a run in
+        # the grid's batch of 256 (what a user waits for on this machine)
         fwd_eq = tr["gradient_evaluations"] * cost["gradient_over_forward"]
         if tr["scan_runs"]:
             fwd_eq += tr["scan_runs"] * cost["forward_over_forward"][str(tr["scan_runs"])]
         fwd_eq += tr["verify_runs"] * cost["forward_over_forward"]["1"]  # batch-1 runs
         tr["forward_equivalents"] = fwd_eq
+        # the issue's count: a gradient point as its measured cost in forward runs of the
+        # same batch, every forward run (scan, verification) as one run
+        runs = (tr["gradient_evaluations"] * cost["gradient_over_forward_same_batch"]
+                + tr["scan_runs"] + tr["verify_runs"])  # fmt: skip
+        tr["forward_runs_same_batch"] = runs
         if tr["best"]:
             it = tr["best_iteration"] + 1
             tr["forward_equivalents_to_best"] = fwd_eq * it / tr["iterations"]
@@ -231,8 +253,11 @@ def run_case(case, T, steps, dm, grids, out_dir, methods=("sqp", "al")):
             tr["vs_grid"][n] = {
                 "objective_ratio": tr["best"]["objective"] / ref if tr["best"] else None,
                 "cost_fraction": fwd_eq / g["runs"],
+                "cost_fraction_same_batch": runs / g["runs"],
                 "within_2pct": bool(tr["best"] and tr["best"]["objective"] <= 1.02 * ref),
                 "at_most_a_fifth": bool(fwd_eq <= g["runs"] / 5),
+                "at_most_a_fifth_same_batch": bool(runs <= g["runs"] / 5),
+                "grid_seconds": g["seconds"],
             }  # fmt: skip
     return out
 
@@ -269,7 +294,7 @@ def main(argv=None):
     ap.add_argument("--grids", default="32,48", help="grid sizes (the finest is the map)")
     ap.add_argument("--dm", type=float, default=0.05, help="min predicted delay margin, s")
     ap.add_argument("--cases", default="direct,hybrid")
-    ap.add_argument("--methods", default="sqp,al")
+    ap.add_argument("--methods", default="sqp,sqp1,al")
     ap.add_argument("--skip-horizon", action="store_true", help="no 10 s / 20 s Gamma scan")
     ap.add_argument("--out", default=str(ROOT / "docs" / "figures" / "tuning_study.json"))
     args = ap.parse_args(argv)
@@ -288,6 +313,7 @@ def main(argv=None):
         res["cases"][case] = r
         summary = {m: {"best": tr["best"], "vs_grid": tr["vs_grid"],
                        "forward_equivalents": tr["forward_equivalents"],
+                       "forward_runs_same_batch": tr["forward_runs_same_batch"],
                        "iterations": tr["iterations"], "check": tr["check"]}
                    for m, tr in r["tuners"].items()}  # fmt: skip
         print(json.dumps({"case": case, "grids": r["grids"], "cost": r["cost"],
