@@ -332,7 +332,9 @@ def test_generated_specs_run_or_are_refused_cleanly(parts, tmp_path_factory, cap
             cfg = FakeConfig(**dict(spec.overrides))
         except (ValidationError, TypeError) as exc:
             raise SpecError(f"config: {' '.join(str(exc).split())[:200]}") from None
-        if cfg.n_time < 1 or cfg.n_weights < 1 or not (cfg.dt > 0) or cfg.n_time > 50:
+        # the fake's sizes are bounded like a real config's (pydantic coerces an integral float
+        # such as 1e16 to an int, and the fake traces one op per weight)
+        if not (1 <= cfg.n_time <= 50 and 1 <= cfg.n_weights <= 50 and cfg.dt > 0):
             raise SpecError("config: n_time, n_weights, dt out of range")
         return cfg, fake_default_params(), fake_simulate_batch, Path("fake.toml")
 
