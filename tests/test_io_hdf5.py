@@ -136,3 +136,40 @@ def test_a_running_sweep_can_be_inspected(tmp_path):
     # gamma = 1000 starts at combination 18, the 4th chunk of 6; chunk 3 is still pending
     # (written after chunk 4 is dispatched), so the reader sees 2 finished chunks
     assert seen == ["12 24"]
+
+
+READER = """
+import sys, time
+from hafc_jax.io.hdf5 import _open_for_reading
+print("ready", flush=True)
+t0 = time.perf_counter()
+with _open_for_reading(sys.argv[1]) as f:
+    print(time.perf_counter() - t0, f["x"][3], flush=True)
+"""
+
+
+def test_a_reader_waits_for_a_writer_entering_swmr_mode(tmp_path):
+    """A writer that has opened its file but not yet switched to SWMR mode (a resume, for a
+    few milliseconds) makes HDF5 refuse every reader (errno 11): the reader waits for the
+    switch instead of failing. Here the switch comes 0.3 s after the reader's first try."""
+    import subprocess
+    import sys
+    import time
+
+    path = tmp_path / "w.h5"
+    with h5py.File(path, "w", libver="latest") as f:
+        f["x"] = np.arange(4.0)
+    writer = h5py.File(path, "r+", libver="latest")
+    try:
+        cmd = [sys.executable, "-c", READER, str(path)]
+        reader = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert reader.stdout.readline().strip() == "ready"
+        time.sleep(0.3)
+        writer.swmr_mode = True
+        out, err = reader.communicate(timeout=60)
+    finally:
+        writer.close()
+    assert reader.returncode == 0, err
+    waited, value = out.split()
+    assert float(value) == 3.0
+    assert float(waited) >= 0.25  # it was refused first, and waited

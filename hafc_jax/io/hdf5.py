@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -306,19 +307,24 @@ class SweepWriter:
             )
         path.parent.mkdir(parents=True, exist_ok=True)
         lock = _take_lock(path)  # a live writer's file is never replaced, not even by --overwrite
+        tmp = path.with_name(path.name + ".partial")
         try:
-            tmp = path.with_name(path.name + ".partial")
-            try:
-                _create(tmp, layout, attrs, batch_size)
-            except BaseException:
-                tmp.unlink(missing_ok=True)
-                raise
-            os.replace(tmp, path)  # the file appears complete or not at all
-            f = _open_for_writing(path)
+            _create(tmp, layout, attrs, batch_size)
+            # Opened and in SWMR mode before it gets its name: a reader never finds the file
+            # open for writing without SWMR (HDF5 then refuses every reader, errno 11). The open
+            # handle follows the rename.
+            writer = cls(_open_for_writing(tmp), lock)
         except BaseException:
+            tmp.unlink(missing_ok=True)
             lock.release()
             raise
-        return cls(f, lock)
+        try:
+            os.replace(tmp, path)  # the file appears complete or not at all
+        except BaseException:
+            writer.close()
+            tmp.unlink(missing_ok=True)
+            raise
+        return writer
 
     @classmethod
     def resume(cls, path: str | Path, spec_hash: str) -> SweepWriter:
@@ -438,6 +444,9 @@ def _open_for_writing(path: Path) -> h5py.File:
         ) from None
 
 
+_LOCKED_RETRIES, _LOCKED_WAIT_S = 50, 0.04  # up to 2 s for a writer entering SWMR mode
+
+
 def _open_for_reading(path: str | Path) -> h5py.File:
     """Open read-only, after checking the superblock: a file that is shorter than its header
     says is refused here (libhdf5's SWMR reader would retry its damaged metadata for minutes);
@@ -448,14 +457,20 @@ def _open_for_reading(path: str | Path) -> h5py.File:
         raise ResultsFileError(f"{path} is damaged: its HDF5 superblock fails its checksum")
     if sb.truncated:
         raise ResultsFileError(_truncated_message(path, sb))
-    try:
-        if sb.open_for_writing:
-            return h5py.File(path, "r", libver="latest", swmr=True)
-        return h5py.File(path, "r")
-    except OSError as exc:
-        raise ResultsFileError(
-            f"cannot read {path} as HDF5: {' '.join(str(exc).split())}"
-        ) from None
+    for attempt in range(_LOCKED_RETRIES + 1):
+        try:
+            if sb.open_for_writing:
+                return h5py.File(path, "r", libver="latest", swmr=True)
+            return h5py.File(path, "r")
+        except OSError as exc:
+            # a writer between its open and its switch to SWMR mode (milliseconds, when a
+            # sweep resumes) holds HDF5's file lock: wait for it a little
+            if "unable to lock file" in str(exc) and attempt < _LOCKED_RETRIES:
+                time.sleep(_LOCKED_WAIT_S)
+                continue
+            raise ResultsFileError(
+                f"cannot read {path} as HDF5: {' '.join(str(exc).split())}"
+            ) from None
 
 
 def read_attr(path: str | Path, name: str):
