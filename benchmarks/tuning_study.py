@@ -85,9 +85,10 @@ min_delay_margin_s = {dm}
 # "sqp1": the same from the scan's one best feasible point (starts = 1; both starts of "sqp"
 # ended at the same point in the study's first runs, and a batch-1 gradient call costs less).
 # "al": the previous run's augmented Lagrangian with Adam (docs/tuning.md's first table).
+SQP = 'method = "sqp"\nscan = 6\npatience = 3\ntol = 1e-3\nverify = 3'
 METHODS = {
-    "sqp": ('method = "sqp"\nscan = 6\npatience = 3\ntol = 1e-3\nverify = 3', None),
-    "sqp1": ('method = "sqp"\nscan = 6\nstarts = 1\npatience = 3\ntol = 1e-3\nverify = 3', None),
+    "sqp": (SQP, None),
+    "sqp1": (SQP + "\nstarts = 1", None),
     "al": ('method = "augmented_lagrangian"\nlearning_rate = 0.06\npenalty = 10.0\n'
            "multiplier_every = 3",
            {"direct": ([30.0, 1e4], [0.4, 0.05]), "hybrid": ([30.0, 1e4], [1e3, 1.0])}),

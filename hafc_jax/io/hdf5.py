@@ -9,6 +9,7 @@ never lost and never written twice.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import time
@@ -444,29 +445,35 @@ def _open_for_writing(path: Path) -> h5py.File:
         ) from None
 
 
-_LOCKED_RETRIES, _LOCKED_WAIT_S = 50, 0.04  # up to 2 s for a writer entering SWMR mode
+_BUSY_RETRIES, _BUSY_WAIT_S = 50, 0.04  # up to 2 s for a writer entering SWMR mode
+
+
+def _busy(exc: OSError) -> bool:
+    """A writer is opening the file: HDF5's file lock, held until its switch to SWMR mode
+    (EAGAIN; milliseconds, when a sweep resumes), or opened for writing after the superblock
+    was read."""
+    return exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK) or "already open for write" in str(exc)
 
 
 def _open_for_reading(path: str | Path) -> h5py.File:
     """Open read-only, after checking the superblock: a file that is shorter than its header
     says is refused here (libhdf5's SWMR reader would retry its damaged metadata for minutes);
-    a file a sweep is writing, or whose writer was killed, is read in SWMR mode."""
+    a file a sweep is writing, or whose writer was killed, is read in SWMR mode; a writer that
+    is opening the file is waited for (``_busy``), the superblock read again."""
     path = Path(path)
-    sb = _superblock(path)
-    if not sb.checksum_ok:
-        raise ResultsFileError(f"{path} is damaged: its HDF5 superblock fails its checksum")
-    if sb.truncated:
-        raise ResultsFileError(_truncated_message(path, sb))
-    for attempt in range(_LOCKED_RETRIES + 1):
+    for attempt in range(_BUSY_RETRIES + 1):
+        sb = _superblock(path)
+        if not sb.checksum_ok:
+            raise ResultsFileError(f"{path} is damaged: its HDF5 superblock fails its checksum")
+        if sb.truncated:
+            raise ResultsFileError(_truncated_message(path, sb))
         try:
             if sb.open_for_writing:
                 return h5py.File(path, "r", libver="latest", swmr=True)
             return h5py.File(path, "r")
         except OSError as exc:
-            # a writer between its open and its switch to SWMR mode (milliseconds, when a
-            # sweep resumes) holds HDF5's file lock: wait for it a little
-            if "unable to lock file" in str(exc) and attempt < _LOCKED_RETRIES:
-                time.sleep(_LOCKED_WAIT_S)
+            if _busy(exc) and attempt < _BUSY_RETRIES:
+                time.sleep(_BUSY_WAIT_S)
                 continue
             raise ResultsFileError(
                 f"cannot read {path} as HDF5: {' '.join(str(exc).split())}"
