@@ -37,14 +37,16 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def spec_text(n_gamma: int, n_mu: int, duration: float) -> str:
+def spec_text(n_gamma: int, n_mu: int, duration: float, name: str = "cluster_scaling",
+              extra: str = "") -> str:  # fmt: skip
+    """The linear-plant Gamma x mu sweep of the cluster benchmarks (``extra``: more overrides)."""
     return f"""
-name = "cluster_scaling"
+name = "{name}"
 base = "{ROOT / "configs" / "linear_damaged_wing.toml"}"
 [overrides]
 linear_model = "nasa_synthetic"
 duration_s = {duration}
-direct = true
+{extra}direct = true
 [grid]
 gamma = {{linspace = [0.0, 2000.0, {n_gamma}]}}
 mu = {{linspace = [0.0, 1.0, {n_mu}]}}

@@ -206,9 +206,11 @@ def wait_idle(client, timeout=120.0):
     raise AssertionError(f"the cluster is still busy: {busy}")
 
 
+@pytest.mark.parametrize("workers", ["client", "cluster4"])  # 2 and 4 worker processes
 def test_a_killed_client_resumes_from_its_shards_bitwise_equal(
-    tmp_path, spec, backend, ref, client
+    tmp_path, spec, backend, ref, workers, request
 ):
+    client = request.getfixturevalue(workers)
     spec_file = tmp_path / "cluster.toml"
     spec_file.write_text(SPEC)
     out = tmp_path / "resumed.h5"

@@ -1,10 +1,12 @@
-"""The batch split over devices (closed_loop/_devices.py, host_devices.py) and the calibrated
-chunk size (sweep/chunking.py).
+"""The batch as fixed-size chunks dealt over devices (closed_loop/_devices.py, host_devices.py)
+and the sweep's chunk size (sweep/chunking.py).
 
 The main check: the same batch simulated in a process with one host device and in one with two
-(the batch split by shard_map) gives the same bytes in every output leaf, statuses and NaN
-patterns included; the two-device process also runs an odd batch (padded to a multiple of the
-devices, the padding dropped). JAX reads its device count when it starts, hence subprocesses.
+(chunks dealt round-robin, one compiled program per device) gives the same bytes in every
+output leaf, statuses and NaN patterns included; the two-device process also runs an odd batch
+(padded to whole chunks, the padding dropped). JAX reads its device count when it starts, hence
+subprocesses. tests/test_reproducibility.py has the full matrix (batch sizes, devices, cluster,
+resume, every law).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import subprocess
 import sys
 import textwrap
 
+import jax
 import numpy as np
 import pytest
 from workflow_common import TINY_LINEAR_CONFIG
@@ -29,22 +32,24 @@ CHILD = textwrap.dedent(
 
     _jax_defaults()  # the entry point's defaults: float64, HAFC_JAX_DEVICES host devices
     import jax
-    from hafc_jax.closed_loop import default_params, load_config, simulate_batch, stack_params
-    from hafc_jax.closed_loop._devices import batch_devices
+    from hafc_jax.closed_loop import (
+        batch_devices, compiled_batch, default_params, load_config, simulate_batch, stack_params,
+    )
 
     config_path, n_expected, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
     assert jax.config.jax_enable_x64
     assert len(jax.devices()) == n_expected == len(batch_devices()), jax.devices()
     cfg = load_config(config_path)
-    # Gamma from 1 to 1e7: the high ones diverge (status 1, NaN-bearing metrics)
-    params = stack_params([default_params(cfg, gamma=g) for g in np.logspace(0, 7, 8)])
+    # Gamma from 1 to 1e7: the high ones diverge (status 1, NaN-bearing metrics); 16 runs are
+    # two chunks of 8, one per device on two devices
+    params = stack_params([default_params(cfg, gamma=g) for g in np.logspace(0, 7, 16)])
     traj = simulate_batch(cfg, params)
-    n_shards = len(traj.metrics.status.sharding.device_set)
+    n_shards = compiled_batch(cfg)._cache_size()  # one executable per device that computed
     arrays = {
         jax.tree_util.keystr(p): np.asarray(v)
         for p, v in jax.tree_util.tree_flatten_with_path(jax.device_get(traj))[0]
     }
-    if n_expected > 1:  # an odd batch: padded to a multiple of the devices, padding dropped
+    if n_expected > 1:  # an odd batch: padded to whole chunks, the padding dropped
         odd = simulate_batch(cfg, jax.tree_util.tree_map(lambda a: a[:7], params))
         for p, v in jax.tree_util.tree_flatten_with_path(jax.device_get(odd))[0]:
             arrays["odd" + jax.tree_util.keystr(p)] = np.asarray(v)
@@ -74,7 +79,7 @@ def test_one_and_two_host_devices_give_the_same_bytes(tmp_path):
         out, _ = proc.communicate(timeout=600)
         assert proc.returncode == 0, f"{n} device(s):\n{out}"
     one, two = np.load(tmp_path / "out1.npz"), np.load(tmp_path / "out2.npz")
-    assert int(one["n_shards"]) == 1 and int(two["n_shards"]) == 2  # it did split the batch
+    assert int(one["n_shards"]) == 1 and int(two["n_shards"]) == 2  # both devices computed
     keys = [k for k in one.files if k != "n_shards"]
     assert len(keys) > 10 and ".metrics.status" in keys, one.files
     status = one[".metrics.status"]
@@ -130,82 +135,33 @@ def test_pad_rows_repeats_the_last_row():
     np.testing.assert_array_equal(out["b"], [[0, 1], [2, 3], [4, 5], [4, 5]])
 
 
-def test_run_blocks_calls_one_block_per_device():
-    from hafc_jax.closed_loop._devices import run_blocks
+def test_run_chunked_calls_fixed_size_chunks():
+    from hafc_jax.closed_loop._devices import chunk_rows, run_chunked
 
     seen = []
 
-    def call(shared, x):  # a stand-in for the compiled batch: records the rows of each call
+    def call(shared, x):  # a stand-in for the compiled chunk: records the rows of each call
         seen.append(np.asarray(x).copy())
         return {"y": shared + 10 * x}
 
+    cpu = jax.devices()[:1]
     x = np.arange(7.0)
-    out = run_blocks(call, 1, (1.0,), (x,))  # one device: two blocks of 4 rows in turn
-    np.testing.assert_array_equal(out["y"], 1.0 + 10 * x)
-    assert [s.tolist() for s in seen] == [[0, 1, 2, 3], [4, 5, 6, 6]]
-    seen.clear()
-    out = run_blocks(call, 2, (1.0,), (x,))  # two devices: both blocks in one call
+    out = run_chunked(call, (1.0,), (x,), cpu)  # one chunk of 8, the last row repeated
     np.testing.assert_array_equal(out["y"], 1.0 + 10 * x)
     assert [s.tolist() for s in seen] == [[0, 1, 2, 3, 4, 5, 6, 6]]
     seen.clear()
-    run_blocks(call, 1, (1.0,), (x[:1],))  # one run: its padding block is not run
-    assert [s.tolist() for s in seen] == [[0]]
+    x = np.arange(100.0)  # more than 3 chunks of 8: chunks of 64
+    out = run_chunked(call, (1.0,), (x,), cpu)
+    np.testing.assert_array_equal(out["y"], 1.0 + 10 * x)
+    assert [len(s) for s in seen] == [64, 64] and seen[1][-1] == 99.0
+    assert [chunk_rows(n, 1) for n in (1, 8, 24, 25, 1000)] == [8, 8, 8, 64, 64]
+    assert [chunk_rows(n, 2) for n in (16, 48, 49)] == [8, 8, 64]
 
 
-def test_batch_sizes_are_device_multiples():
-    assert chunking.batch_multiple(1) == chunking.batch_multiple(2) == 2  # two blocks
-    assert chunking.batch_multiple(3) == 6 and chunking.batch_multiple(4) == 4
+def test_batch_sizes_are_chunk_multiples():
+    assert chunking.batch_multiple(1) == 64 and chunking.batch_multiple(2) == 128
     assert chunking.device_multiple(257, 2) == 256 == chunking.device_multiple(257, 1)
-    assert chunking.device_multiple(1, 2) == 1  # below one block each: kept (padded later)
-    assert chunking.batch_candidates(10**6, 2, accelerator=False) == [256, 1024]
-    assert chunking.batch_candidates(600, 2, accelerator=False) == [256]
-    assert chunking.batch_candidates(100, 2, accelerator=False) == [100]
-    assert chunking.batch_candidates(10**6, 1, accelerator=True) == [1024, 4096]
-
-
-def test_pick_batch_size_takes_the_best_rate():
-    steps = 50
-    rate = {256: 9.0e4, 1024: 1.2e5}  # run-steps/s of a made-up machine
-    got = chunking.pick_batch_size(lambda b: b * steps / rate[b], [256, 1024], steps)
-    assert got["batch_size"] == 1024
-    np.testing.assert_allclose([got["run_steps_per_s"][b] for b in rate], list(rate.values()))
-    rate[256] = 2e5
-    assert (
-        chunking.pick_batch_size(lambda b: b * steps / rate[b], [256, 1024], steps)["batch_size"]
-        == 256
-    )
-
-
-def test_calibration_only_for_the_closed_loop_and_cached(tmp_path, monkeypatch):
-    import hafc_jax
-    from hafc_jax.closed_loop import default_params, load_config, simulate_batch
-
-    hafc_jax.enable_x64()
-    cfg_path = tmp_path / "tiny.toml"
-    cfg_path.write_text(TINY_LINEAR_CONFIG)
-    cfg = load_config(cfg_path)
-    base = default_params(cfg)
-    # small candidates and thresholds so that a tiny grid calibrates
-    monkeypatch.setattr(chunking, "CANDIDATES_PER_DEVICE_CPU", (2, 8))
-    monkeypatch.setattr(chunking, "CALIBRATION_MIN_CHUNKS", 1)
-    monkeypatch.setattr(chunking, "CALIBRATION_MIN_RUN_STEPS", 1)
-    monkeypatch.setattr(chunking, "_calibrated", {})
-    kw = dict(config=cfg, base_params=base)
-    # a backend that is not the closed loop's: the memory estimate, no timing
-    fake = chunking.choose_batch_size(100, 64, 10**9, simulate_batch=lambda c, p: None, **kw)
-    assert fake == chunking.auto_batch_size(100, 64, 10**9)
-    assert chunking.last_calibrations() == {}
-    monkeypatch.setenv(chunking.CALIBRATION_ENV, "0")
-    off = chunking.choose_batch_size(100, 64, 10**9, simulate_batch=simulate_batch, **kw)
-    assert off == fake and chunking.last_calibrations() == {}
-    monkeypatch.delenv(chunking.CALIBRATION_ENV)
-    got = chunking.choose_batch_size(100, 64, 10**9, simulate_batch=simulate_batch, **kw)
-    (result,) = chunking.last_calibrations().values()
-    assert got == result["batch_size"] and set(result["run_steps_per_s"]) == {2, 8}
-    assert 0 < result["steps"] <= cfg.n_steps
-    # the second sweep of the same structure reuses the choice
-    monkeypatch.setattr(chunking, "pick_batch_size", None)  # would fail if called
-    assert chunking.choose_batch_size(100, 64, 10**9, simulate_batch=simulate_batch, **kw) == got
+    assert chunking.device_multiple(100, 2) == 100  # below one chunk each: kept (padded later)
 
 
 def test_no_lapack_call_in_the_batched_step(tmp_path):

@@ -318,6 +318,20 @@ SPEC_PARTS = st.fixed_dictionaries(
 )
 
 
+def fake_closed_loop_backend(spec, spec_path=None):
+    """The sweep backend on the fake closed loop (tests/test_sweep_fake.py), its config from the
+    spec's overrides, refused in one line as a real config would be."""
+    try:
+        cfg = FakeConfig(**dict(spec.overrides))
+    except (ValidationError, TypeError) as exc:
+        raise SpecError(f"config: {' '.join(str(exc).split())[:200]}") from None
+    # the fake's sizes are bounded like a real config's (pydantic coerces an integral float
+    # such as 1e16 to an int, and the fake traces one op per weight)
+    if not (1 <= cfg.n_time <= 50 and 1 <= cfg.n_weights <= 50 and cfg.dt > 0):
+        raise SpecError("config: n_time, n_weights, dt out of range")
+    return cfg, fake_default_params(), fake_simulate_batch, Path("fake.toml")
+
+
 @settings(
     max_examples=60,
     deadline=None,
@@ -327,18 +341,7 @@ SPEC_PARTS = st.fixed_dictionaries(
 def test_generated_specs_run_or_are_refused_cleanly(parts, tmp_path_factory, capsys, monkeypatch):
     import hafc_jax.sweep.backend as backend
 
-    def closed_loop_backend(spec, spec_path=None):
-        try:
-            cfg = FakeConfig(**dict(spec.overrides))
-        except (ValidationError, TypeError) as exc:
-            raise SpecError(f"config: {' '.join(str(exc).split())[:200]}") from None
-        # the fake's sizes are bounded like a real config's (pydantic coerces an integral float
-        # such as 1e16 to an int, and the fake traces one op per weight)
-        if not (1 <= cfg.n_time <= 50 and 1 <= cfg.n_weights <= 50 and cfg.dt > 0):
-            raise SpecError("config: n_time, n_weights, dt out of range")
-        return cfg, fake_default_params(), fake_simulate_batch, Path("fake.toml")
-
-    monkeypatch.setattr(backend, "closed_loop_backend", closed_loop_backend)
+    monkeypatch.setattr(backend, "closed_loop_backend", fake_closed_loop_backend)
     monkeypatch.setattr(backend, "prepare", lambda config: lambda: None)
     d = tmp_path_factory.mktemp("hyp")
     lines = ['name = "h"', 'base = "x"']

@@ -137,10 +137,10 @@ def test_resume_with_other_spec_is_refused_and_file_untouched(tmp_path):
         run(path, sim=failing_simulate(1000.0), batch_size=5)
     before = path.read_bytes()
     mtime = os.stat(path).st_mtime_ns
-    with pytest.raises(ResultsFileError, match="different sweep spec") as info:
+    with pytest.raises(ResultsFileError, match="other settings: axes: .* in the file") as info:
         run(path, spec=SPEC.replace("seed = [0, 1]", "seed = [0, 2]"), resume=True)
-    assert "\n" not in str(info.value)
-    with pytest.raises(ResultsFileError, match="different sweep spec"):
+    assert "\n" not in str(info.value) and "nothing was changed" in str(info.value)
+    with pytest.raises(ResultsFileError, match="config dt: 0.1 in the file, 0.2 now"):
         run(path, config=FakeConfig(dt=0.2), resume=True)  # the base config counts too
     assert path.read_bytes() == before and os.stat(path).st_mtime_ns == mtime
 
@@ -185,7 +185,10 @@ def test_unknown_axis_against_real_params_and_batch_size_rules(tmp_path):
         )
     assert not (tmp_path / "x.h5").exists()
     assert auto_batch_size(1000, 10, budget_bytes=10**9) == 10
-    assert auto_batch_size(10**6, 10**6, budget_bytes=4 * 10**8, max_batch=4096) == 100
+    # the memory estimate's 100 runs, rounded down to whole compiled chunks (64 rows a device;
+    # this test process has one device): no padded call in a full chunk
+    assert auto_batch_size(10**6, 10**6, budget_bytes=4 * 10**8, max_batch=4096) == 64
+    assert auto_batch_size(10**6, 10**6, budget_bytes=2 * 10**8, max_batch=4096) == 50
     assert auto_batch_size(10, 10**6, budget_bytes=4 * 10**8, max_batch=4096) == 4096
     assert auto_batch_size(10**12, 5, budget_bytes=10**6) == 1
     assert auto_batch_size(10, 10**6) <= 4096

@@ -1,129 +1,129 @@
-"""A batch split over every local device: one mesh axis, the batch axis, and no communication.
+"""A batch as fixed-shape chunks, dealt round-robin over the local devices: the same bytes
+however the work is split.
 
-``simulate_batch`` runs the vmapped closed loop under ``jax.shard_map`` over a one-axis
-``Mesh`` of the devices ``batch_devices()`` names (every local device of the default backend
-unless ``HAFC_JAX_DEVICES`` says fewer). The shared, unbatched inputs (the aircraft tables, the
-vector leaves) are replicated.
+A row's numbers must not depend on its batch: not on the batch size, the number of devices,
+where a resume started, or how a cluster split the work. XLA's CPU code for a vmapped program
+depends on the program's row count (a 2-D ``jnp.sum`` rounds differently for 32 rows than for
+16; a 1-row program is scalar code and differs in the last bit almost everywhere) and on how
+it was partitioned (the per-device program of a 2-device ``shard_map`` differs from the same
+function jitted for one device). So every batch is computed as **chunks of a size from a
+fixed, short list** (``chunk_sizes``: 8 and 64 rows on a CPU), each by the same single-device
+program, whatever the path:
 
-The unit a run's numbers depend on is the *block*, not the batch: XLA's CPU code rounds a
-reduction differently for different row counts (a vmapped ``jnp.sum`` over 16 or more elements
-differs in its last bit between 128 and 256 rows), so a batch is always computed as
-``batch_blocks(n_devices)`` = lcm(n_devices, REPRODUCIBLE_BLOCKS) equal blocks by one
-compiled program of one block per device, called once per group of blocks (``run_blocks``).
-With REPRODUCIBLE_BLOCKS = 2, one device runs a batch as two half-batches in turn and two
-devices run the halves side by side: the same program on the same rows, the same bytes on
-the linear plant (tests/test_devices.py compares 1 and 2 host devices bitwise). Open: on the
-GTM over 1.5-2 s every output differs between 1 and 2 host devices at the rounding level
-(<= 3.5e-15 relative; docs/design.md, benchmarks/device_scaling.py reports it). Device counts
-with another lcm (4 devices: 4 blocks) agree to rounding only.
+- the batch is padded (copies of its last row, dropped afterwards) to whole chunks of the size
+  ``chunk_rows`` picks; chunk ``i`` runs on device ``i mod n_devices``, each device's chunks in
+  order in a thread of its own (XLA's CPU runtime runs a loop program inline in the calling
+  thread, so one thread would run the devices one after the other); the outputs are
+  concatenated in order on the first device;
+- within a chunk a row's numbers do not depend on its position, and the listed sizes give the
+  same numbers (checked on the GTM and the linear plant, every law, by
+  ``tests/test_reproducibility.py``), so a row computed alone (padded to 8) equals the same row
+  in a chunk of 64 of a 1000-row sweep, on one device or two, in this process or a cluster
+  worker. A 1-row program (``simulate``, ``jax.grad`` of it) is not one of these: it agrees
+  with a batch row to rounding (~1e-15), not bitwise.
 
-On a CPU JAX sees one device unless told otherwise before it starts; ``hafc``'s entry point asks
-for one host device per available core (``hafc_jax.host_devices``, through JAX's
+Each device compiles the chunk program once per size (the persistent compilation cache keeps
+them); a batch that fits one chunk runs on the first device only, so a small batch compiles
+once. On a CPU JAX sees one device unless told otherwise before it starts; ``hafc``'s entry
+point asks for one host device per available core (``hafc_jax.host_devices``, through JAX's
 ``JAX_NUM_CPU_DEVICES``); docs/design.md says how to change it.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import numpy as np
 
 from ..host_devices import requested_devices
 
-BATCH_AXIS = "batch"
-# Every batch is computed as a multiple of this many equal blocks, whatever the device count
-# (see the module docstring): 1 and 2 devices run the same block program.
-REPRODUCIBLE_BLOCKS = 2
+# The chunk sizes (rows of one compiled call). On a CPU, 64 rows keep a chunk's loop state in
+# cache for the horizon (the hybrid RLS GTM loop: 16.8 us per run-step at 64 rows against 24.6
+# as one 1024-row vmap, ad-hoc A/B runs) and 8 rows serve small batches (a tuner's starts): a
+# 1-row batch padded to 8 costs ~1.5x a 1-row program, against ~6x padded to 64.
+CHUNK_SIZES_CPU = (8, 64)
+# On an accelerator wider chunks fill the device (not measured here: no GPU has been lent).
+CHUNK_SIZES_ACCELERATOR = (8, 512, 4096)
+# A size is used while it needs at most this many chunks per device; beyond, the next size.
+CHUNKS_PER_DEVICE_BEFORE_WIDER = 3
 
 
 def batch_devices() -> tuple:
     """The devices a batch is split over: the default backend's local devices, the first
-    ``HAFC_JAX_DEVICES`` of them when that is set (``1``: no sharding)."""
+    ``HAFC_JAX_DEVICES`` of them when that is set (``1``: one device)."""
     devices = tuple(jax.local_devices())
     n = requested_devices()
     return devices if n is None else devices[: max(1, min(n, len(devices)))]
 
 
-def shard_batch(fn: Callable, devices: Sequence) -> Callable:
-    """``fn(shared_a, shared_b, batched_c, batched_d)`` jitted with its two batched arguments
-    (and every output) split along their leading axis over ``devices``, the two shared ones
-    replicated. The leading axis must be a multiple of ``len(devices)`` (``pad_rows``). With one
-    device: plain ``jax.jit(fn)``."""
-    devices = tuple(devices)
-    if len(devices) <= 1:
-        return jax.jit(fn)
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-    mesh = Mesh(np.asarray(devices, dtype=object), (BATCH_AXIS,))
-    rep, split = PartitionSpec(), PartitionSpec(BATCH_AXIS)
-    # check_vma off: the replicated tables enter a vmap over the batch and nothing is reduced
-    # across devices, which the varying-axes checker does not need to prove.
-    mapped = jax.shard_map(
-        fn, mesh=mesh, in_specs=(rep, rep, split, split), out_specs=split, check_vma=False
-    )
-    r, s = NamedSharding(mesh, rep), NamedSharding(mesh, split)
-    return jax.jit(mapped, in_shardings=(r, r, s, s), out_shardings=s)
+def chunk_sizes(platform: str | None = None) -> tuple[int, ...]:
+    """The chunk sizes of a platform (``jax.default_backend()`` when None)."""
+    platform = jax.default_backend() if platform is None else platform
+    return CHUNK_SIZES_CPU if platform == "cpu" else CHUNK_SIZES_ACCELERATOR
 
 
-# Rows computed together on one device: larger batches run as a sequence of chunks of this many
-# rows (a vmap inside a ``lax.map``). The loop's state for a chunk stays in cache for the whole
-# horizon; a 1024-row vmap leaves it (measured: the hybrid RLS GTM loop's CPU time per run-step
-# 24.6 us as one 1024-row vmap, 16.8 us as 64-row chunks, 17.5 us for 256 rows as 64-row chunks,
-# ad-hoc A/B runs; the benchmark that shows the flatness: benchmarks/gtm_throughput.py).
-ROW_CHUNK = 64
+def chunk_rows(n_rows: int, n_devices: int, sizes: Sequence[int] | None = None) -> int:
+    """The chunk size for a batch of ``n_rows`` over ``n_devices``: the smallest of ``sizes``
+    that needs at most CHUNKS_PER_DEVICE_BEFORE_WIDER chunks per device, else the largest.
+    Only throughput depends on it: every size gives the same numbers."""
+    sizes = sorted(chunk_sizes() if sizes is None else sizes)
+    per_device = -(-max(1, n_rows) // max(1, n_devices))
+    for k in sizes:
+        if per_device <= k * CHUNKS_PER_DEVICE_BEFORE_WIDER:
+            return k
+    return sizes[-1]
 
 
-def row_chunked(fn: Callable, chunk: int = ROW_CHUNK) -> Callable:
-    """``fn(shared_a, shared_b, row_c, row_d)`` of one row, over a batch of rows (the leading
-    axis of the last two arguments) ``chunk`` rows at a time: ``jax.vmap`` for a batch of at
-    most ``chunk`` rows, else ``jax.lax.map(..., batch_size=chunk)`` (a remainder runs as one
-    smaller vmap). A row's numbers depend on the chunking (the rounding of XLA's row reductions,
-    see above), which is the same for the same block on 1 or 2 devices."""
-    one = jax.vmap(fn, in_axes=(None, None, 0, 0))
-
-    def batched(a, b, c, d):
-        if leading_size((c, d)) <= chunk:
-            return one(a, b, c, d)
-        return jax.lax.map(lambda cd: fn(a, b, *cd), (c, d), batch_size=chunk)
-
-    return batched
-
-
-def batch_blocks(n_devices: int) -> int:
-    """How many equal blocks a batch is computed as on ``n_devices`` devices."""
-    return math.lcm(max(1, n_devices), REPRODUCIBLE_BLOCKS)
-
-
-def padded_size(n: int, multiple: int) -> int:
-    """``n`` rounded up to a multiple of ``multiple``."""
-    return -(-n // multiple) * multiple
-
-
-def run_blocks(call: Callable, n_devices: int, shared: tuple, batched: tuple):
-    """``call(*shared, *batched_rows)`` over the batch as ``batch_blocks(n_devices)`` equal
-    blocks, ``n_devices`` blocks per call (``call`` is ``shard_batch``'s function), the outputs
-    concatenated in order. The batch is padded with copies of its last row to a whole number of
-    blocks; a call whose rows are all padding is skipped; the padding is dropped."""
+def run_chunked(
+    program: Callable, shared: tuple, batched: tuple, devices: Sequence, sizes=None
+) -> object:
+    """``program(*shared, *rows)`` over the batch (the leading axis of every leaf of
+    ``batched``) as chunks of ``chunk_rows`` rows, chunk ``i`` on ``devices[i % n]`` (a thread
+    a device; under a trace, e.g. ``jax.eval_shape``, all in this thread), the outputs
+    concatenated in order (on ``devices[0]``) with the padding dropped. ``program`` is a jitted
+    function of one chunk (it compiles once per chunk size and device). ``sizes``: the chunk
+    sizes allowed (default ``chunk_sizes()``); a program whose rows depend on its row count
+    (the batched gradient's) passes one."""
+    devices = tuple(devices) or batch_devices()
     n = leading_size(batched)
-    k = batch_blocks(n_devices)
-    block = -(-n // k)
-    rows = block * n_devices  # per call
-    batched = pad_rows(batched, block * k)
-    outs = []
-    for start in range(0, n, rows):
-        part = jax.tree_util.tree_map(lambda x, a=start: x[a : a + rows], batched)
-        outs.append(call(*shared, *part))
+    k = chunk_rows(n, len(devices), sizes)
+    n_chunks = max(1, -(-n // k))
+    batched = pad_rows(batched, n_chunks * k)
+    used = devices[: min(len(devices), n_chunks)]
+
+    def device_work(j: int) -> list:  # device j's chunks, in order
+        placed = jax.device_put(shared, used[j])
+        res = []
+        for i in range(j, n_chunks, len(used)):
+            rows = jax.tree_util.tree_map(lambda x, a=i * k: x[a : a + k], batched)
+            res.append(program(*placed, *jax.device_put(rows, used[j])))
+        return res
+
+    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(batched))
+    if len(used) == 1 or traced:  # a trace is this thread's: no other thread may use it
+        per_device = [device_work(j) for j in range(len(used))]
+    else:  # one thread a device: XLA's CPU runtime runs a loop program inline (synchronously)
+        with ThreadPoolExecutor(len(used)) as pool:
+            per_device = list(pool.map(device_work, range(len(used))))
+    outs = [per_device[i % len(used)][i // len(used)] for i in range(n_chunks)]
     if len(outs) == 1:
         out = outs[0]
     else:
         import jax.numpy as jnp
 
+        first = used[0]
+        outs = [o if i % len(used) == 0 else jax.device_put(o, first) for i, o in enumerate(outs)]
         out = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *outs)
-    if leading_size(out) == n:
+    if n_chunks * k == n:
         return out
     return jax.tree_util.tree_map(lambda x: x[:n], out)
+
+
+def padded_size(n: int, multiple: int) -> int:
+    """``n`` rounded up to a multiple of ``multiple``."""
+    return -(-n // multiple) * multiple
 
 
 def pad_rows(tree, size: int):

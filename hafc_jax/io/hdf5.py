@@ -328,9 +328,10 @@ class SweepWriter:
         return writer
 
     @classmethod
-    def resume(cls, path: str | Path, spec_hash: str) -> SweepWriter:
+    def resume(cls, path: str | Path, spec_hash: str, explain=None) -> SweepWriter:
         """Open an existing file for resuming; refuse (touching nothing) if it is not ours or
-        was made by a different spec/config."""
+        was made by a different spec/config. ``explain(attrs) -> str``, if given, says what
+        differs (from the file's root attributes), for the refusal's message."""
         path = Path(path)
         lock = _take_lock(path)
         try:
@@ -339,10 +340,21 @@ class SweepWriter:
                 raise ResultsFileError(_truncated_message(path, sb) + "; it cannot be resumed")
             stored = read_attr(path, "spec_hash")
             if stored != spec_hash:
+                why = ""
+                if explain is not None:
+                    with _open_for_reading(path) as f:
+                        attrs = {
+                            k: f.attrs[k] for k in ("spec_json", "config_json") if k in f.attrs
+                        }
+                    why = explain({k: as_text(v) for k, v in attrs.items()})
+                what = why or (
+                    f"was written by a different sweep spec or base config (spec hash "
+                    f"{str(stored)[:12]} != {spec_hash[:12]})"
+                )
                 raise ResultsFileError(
-                    f"{path} was written by a different sweep spec or base config (spec hash "
-                    f"{str(stored)[:12]} != {spec_hash[:12]}); nothing was changed. Use "
-                    "--overwrite to start again or another -o"
+                    f"{path} {what}; nothing was changed. --resume needs the same spec, "
+                    "overrides (--set) and base config; use --overwrite to start again or "
+                    "another -o"
                 )
             recovered = None
             if sb.open_for_writing:
@@ -455,6 +467,11 @@ def _busy(exc: OSError) -> bool:
     return exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK) or "already open for write" in str(exc)
 
 
+def as_text(v):
+    """An HDF5 attribute as Python text where it is bytes."""
+    return v.decode() if isinstance(v, bytes) else v
+
+
 def _open_for_reading(path: str | Path) -> h5py.File:
     """Open read-only, after checking the superblock: a file that is shorter than its header
     says is refused here (libhdf5's SWMR reader would retry its damaged metadata for minutes);
@@ -480,13 +497,19 @@ def _open_for_reading(path: str | Path) -> h5py.File:
             ) from None
 
 
+def open_for_reading(path: str | Path) -> h5py.File:
+    """A results file opened read-only the way every reader opens it (superblock checked
+    first, SWMR for a file being written, a writer entering SWMR mode waited for)."""
+    return _open_for_reading(path)
+
+
 def read_attr(path: str | Path, name: str):
     """One root attribute of a results file (ResultsFileError if not a results file)."""
     with _open_for_reading(path) as f:
         if f.attrs.get("schema") != SCHEMA:
             raise ResultsFileError(f"{path} is not a hafc-jax sweep file")
         v = f.attrs.get(name)
-    return v.decode() if isinstance(v, bytes) else v
+    return as_text(v)
 
 
 class Results:
@@ -516,9 +539,12 @@ class Results:
     def close(self) -> None:
         self._f.close()
 
+    def attrs(self) -> dict:
+        """Every root attribute, bytes decoded."""
+        return {k: as_text(v) for k, v in self._f.attrs.items()}
+
     def attr(self, name: str, default=None):
-        v = self._f.attrs.get(name, default)
-        return v.decode() if isinstance(v, bytes) else v
+        return as_text(self._f.attrs.get(name, default))
 
     @property
     def axes(self) -> dict[str, np.ndarray]:
@@ -638,6 +664,8 @@ def _verify(f: h5py.File, path: Path):
             raise _damaged(path, f"dataset '{name}' is missing")
         if name in per_combination and (not f[name].shape or f[name].shape[0] != n):
             raise _damaged(path, f"dataset '{name}' has shape {f[name].shape}, not ({n}, ...)")
+        if f[name].dtype.kind not in "biuf":  # every field of ours is numbers (no strings)
+            raise _damaged(path, f"dataset '{name}' holds {f[name].dtype}, not numbers")
     done = _read(f, "done", path)
     if done.size and done.max() > 1:
         raise _damaged(path, "the done mask holds values other than 0 and 1")

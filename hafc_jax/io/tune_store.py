@@ -7,7 +7,9 @@ Layout (attrs ``kind = "hafc-tune"``, ``spec_toml``, ``names``, ``coords``, ``qu
   ``x (T, N, n)`` coordinates, ``params (T, N, n)``, ``objective (T, N)``, ``quantities
   (T, N, k)``, ``violation (T, N, c)`` (normalised constraints, feasible <= 0), ``lagrangian``,
   ``grad_norm``, ``status``, ``feasible``, ``multipliers (T, N, c)``, ``seconds (T,)``;
-- ``best`` (attrs, JSON ``best``) and ``check`` (attrs, JSON ``check``): written at the end;
+- ``best`` (attrs, JSON ``best``), ``verify`` (JSON: each check by simulation of ``[tune]
+  verify``, its limit, point and verdict, and the limits in use at the end against the
+  spec's) and ``check`` (attrs, JSON ``check``): written at the end;
 - ``map/`` (optional): ``x``, ``y`` (coordinates of two parameters), ``objective (n, n)``,
   ``feasible (n, n)``, one dataset per quantity: the objective map the plot draws paths over.
 """
@@ -95,14 +97,29 @@ def is_tune_file(path: str | Path) -> bool:
 
 
 def read_tune(path: str | Path) -> dict:
-    """Everything in a tune file as NumPy arrays and Python values."""
-    with h5py.File(path, "r") as f:
-        if f.attrs.get("kind", "") != KIND:
-            raise ValueError(f"{path} is not a tune file")
-        out = {k: (json.loads(v) if k in ("names", "coords", "quantities", "constraints",
-                                          "limits", "best", "check") else v)
-               for k, v in f.attrs.items()}  # fmt: skip
-        out["iterates"] = {k: np.asarray(d) for k, d in f["iterates"].items()}
-        if "map" in f:
-            out["map"] = {k: np.asarray(d) for k, d in f["map"].items()}
+    """Everything in a tune file as NumPy arrays and Python values; a damaged or foreign file
+    is one ``ResultsFileError``."""
+    from .hdf5 import ResultsFileError
+
+    try:
+        with h5py.File(path, "r") as f:
+            if f.attrs.get("kind", "") != KIND:
+                raise ResultsFileError(f"{path} is not a tune file")
+            out = {k: (json.loads(v) if k in ("names", "coords", "quantities", "constraints",
+                                              "limits", "best", "check", "verify") else v)
+                   for k, v in f.attrs.items()}  # fmt: skip
+            out["iterates"] = {k: np.asarray(d) for k, d in f["iterates"].items()}
+            if "map" in f:
+                out["map"] = {k: np.asarray(d) for k, d in f["map"].items()}
+    except (OSError, KeyError, TypeError, ValueError, AttributeError) as exc:
+        if isinstance(exc, ResultsFileError):
+            raise
+        why = " ".join(str(exc).split())
+        raise ResultsFileError(f"{path} is a damaged tune file: {why}") from None
+    for k in ("x", "objective", "status", "quantities"):  # what the figure draws
+        if k not in out["iterates"]:
+            raise ResultsFileError(f"{path} is a damaged tune file: iterates/{k} is missing")
+    for k in ("names", "coords", "quantities", "constraints", "limits"):
+        if not isinstance(out.get(k), list):
+            raise ResultsFileError(f"{path} is a damaged tune file: attribute {k} is not a list")
     return out

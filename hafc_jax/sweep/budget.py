@@ -20,6 +20,7 @@ import math
 import os
 import re
 import shutil
+import tempfile
 from pathlib import Path
 
 from .chunking import SAFETY_FACTOR
@@ -112,8 +113,8 @@ def file_cap(out_path: str | Path, explicit: str | int | None = None) -> int:
     p = Path(out_path).absolute().parent
     while not p.exists() and p != p.parent:
         p = p.parent
-    try:
-        return int(shutil.disk_usage(p).free)
+    try:  # at least 1 byte: a full disk is "over the file cap", not a bad --max-file-size
+        return max(1, int(shutil.disk_usage(p).free))
     except OSError:
         return 2**62
 
@@ -242,3 +243,23 @@ def check_writable(out_path: str | Path, *, must_exist: bool = False) -> None:
             raise BudgetError(f"output {p}: {parent} is a file, not a directory")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise BudgetError(f"output {p}: directory {parent} is not writable")
+    if not must_exist:
+        _probe_directory(p, parent)
+
+
+def _probe_directory(p: Path, parent: Path) -> None:
+    """Make and remove a directory in ``parent``, the output's first existing ancestor:
+    ``os.access`` answers yes to root everywhere, also where nothing can be made (``/proc``, a
+    read-only mount). Nothing is left behind."""
+    missing = p.absolute().parent != parent
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".hafc-probe-", dir=parent))
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+        if missing:
+            below = p.absolute().parent
+            raise BudgetError(
+                f"output {p}: directory {below} does not exist and cannot be made in {parent} "
+                f"({why})"
+            ) from None
+        raise BudgetError(f"output {p}: directory {parent} is not writable ({why})") from None

@@ -1,10 +1,11 @@
-"""Batch size from a memory estimate (and, for large grids, a short timed calibration), and the
-split of the remaining work into chunks.
+"""Batch size from a memory estimate, and the split of the remaining work into chunks.
 
-The batch of a chunk is split over the local devices in equal blocks (``closed_loop._devices``),
-so every size chosen here is a multiple of the block count (lcm(devices, 2)); a size given by
-the user (``--batch-size``) is taken as is (``simulate_batch`` pads it with copies that are
-dropped).
+A sweep's chunk (``batch_size`` combinations) is computed by ``simulate_batch`` as compiled
+chunks of fixed sizes dealt over the devices (``closed_loop._devices``): the batch size decides
+only how much is held and written at a time, never a run's numbers. A size chosen here is a
+multiple of the largest compiled chunk times the devices (no padding in a full chunk); a size
+given by the user (``--batch-size``) is taken as is (the last compiled chunk is padded with
+copies that are dropped).
 """
 
 from __future__ import annotations
@@ -95,12 +96,11 @@ def auto_batch_size(
 
 
 def batch_multiple(n_devices: int | None = None) -> int:
-    """What every chosen batch is a multiple of: the number of equal blocks a batch is
-    computed as (``closed_loop._devices.batch_blocks``: lcm(devices, 2)), so that no chunk
-    is padded."""
-    from hafc_jax.closed_loop._devices import batch_blocks
+    """What every chosen batch is a multiple of: the largest compiled chunk
+    (``closed_loop._devices.chunk_sizes``) on each device, so that no call is padded."""
+    from hafc_jax.closed_loop._devices import chunk_sizes
 
-    return batch_blocks(n_batch_devices() if n_devices is None else n_devices)
+    return max(chunk_sizes()) * (n_batch_devices() if n_devices is None else n_devices)
 
 
 def device_multiple(batch: int, n_devices: int | None = None) -> int:
@@ -122,147 +122,3 @@ def pad_indices(chunk: np.ndarray, batch_size: int) -> np.ndarray:
     if len(chunk) == batch_size:
         return chunk
     return np.concatenate([chunk, np.full(batch_size - len(chunk), chunk[-1], chunk.dtype)])
-
-
-# ----------------------------------------------------------------------------- calibration
-# A large grid's chunk size is timed rather than guessed: the cost per run-step of a batch
-# depends on the structure (the direct law alone is fastest near 256 runs on this project's
-# 2-core CPU, the hybrid RLS law near 1024: docs/benchmarks.md), and on the devices.
-CALIBRATION_ENV = "HAFC_JAX_CALIBRATE"  # 0: no calibration (the memory estimate alone)
-CALIBRATION_STEPS = 50  # steps of each timed run (the horizon shortened, the rest as is)
-CALIBRATION_REPEATS = 2  # timed runs per candidate after the compile; the fastest counts
-# Per device: on CPU around the old fixed cap and 4x it; on an accelerator wider.
-CANDIDATES_PER_DEVICE_CPU = (128, 512)
-CANDIDATES_PER_DEVICE_ACCELERATOR = (1024, 4096)
-# Calibrate only grids worth it: at least this many chunks of the largest candidate, and this
-# much work (run-steps; 2e7 is about 3 minutes at 1e5 run-steps/s, next to a calibration of
-# two compiles, about 20 s on the GTM, or less from the persistent compilation cache).
-CALIBRATION_MIN_CHUNKS = 4
-CALIBRATION_MIN_RUN_STEPS = 2 * 10**7
-
-_calibrated: dict[tuple, dict] = {}  # (structure, devices, candidates) -> the calibration
-
-
-def calibration_enabled() -> bool:
-    return os.environ.get(CALIBRATION_ENV, "1").strip().lower() not in ("0", "false", "no", "off")
-
-
-def batch_candidates(ceiling: int, n_devices: int, accelerator: bool) -> list[int]:
-    """The batch sizes a calibration times: per-device sizes times the device count, within
-    ``ceiling`` (the memory estimate's batch); none fits: the ceiling's device multiple."""
-    per = CANDIDATES_PER_DEVICE_ACCELERATOR if accelerator else CANDIDATES_PER_DEVICE_CPU
-    out = sorted({b * n_devices for b in per if b * n_devices <= ceiling})
-    return out or [device_multiple(ceiling, n_devices)]
-
-
-def pick_batch_size(time_batch, candidates, steps: int) -> dict:
-    """Time every candidate with ``time_batch(b) -> seconds`` for ``b`` runs of ``steps`` steps;
-    {"batch_size": the best run-steps/s, "run_steps_per_s": {b: rate}}."""
-    rates = {int(b): b * steps / max(time_batch(b), 1e-12) for b in candidates}
-    best = max(rates, key=lambda b: (rates[b], -b))
-    return {"batch_size": best, "run_steps_per_s": rates}
-
-
-def _closed_loop_timer(config, base_params):
-    """(time_batch, steps, key) on ``config``'s structure with its horizon cut to about
-    CALIBRATION_STEPS steps (whole history blocks); every run the base run."""
-    import dataclasses
-    import time
-
-    import jax
-
-    from hafc_jax.closed_loop import inputs, structure
-    from hafc_jax.closed_loop._devices import batch_devices, run_blocks
-    from hafc_jax.closed_loop._simulate import compiled_batch
-
-    s = structure(config)
-    blocks = max(1, round(CALIBRATION_STEPS / s.save_every))
-    steps = min(s.n_steps, blocks * s.save_every)
-    short = dataclasses.replace(s, n_steps=steps)
-    devices = batch_devices()
-
-    def time_batch(b: int) -> float:
-        leaves = {
-            k: np.full(b, np.asarray(v), np.asarray(v).dtype)
-            for k, v in base_params._asdict().items()
-        }
-        p = type(base_params)(**leaves)
-        tables, vectors, cn = inputs(config, p)
-        fn = compiled_batch(short, devices)
-
-        def run():  # simulate_batch's path: the blocks, one per device a call
-            return jax.block_until_ready(run_blocks(fn, len(devices), (tables, vectors), (p, cn)))
-
-        run()  # the compile and first touch
-        best = float("inf")
-        for _ in range(CALIBRATION_REPEATS):
-            t0 = time.perf_counter()
-            run()
-            best = min(best, time.perf_counter() - t0)
-        return best
-
-    return time_batch, steps, (short, devices)
-
-
-def choose_batch_size(
-    bytes_per_run: int,
-    n_combinations: int,
-    budget_bytes: int | None = None,
-    *,
-    config=None,
-    base_params=None,
-    simulate_batch=None,
-) -> int:
-    """The batch of a new sweep: ``auto_batch_size`` (the memory estimate), or for a large grid
-    of the closed loop (``simulate_batch`` is ``hafc_jax.closed_loop.simulate_batch``) the
-    fastest of ``batch_candidates`` within the memory estimate, timed on the sweep's own
-    structure (``_closed_loop_timer``), once per structure and device set in a process.
-    ``HAFC_JAX_CALIBRATE=0`` turns the calibration off; a given ``--batch-size`` skips it."""
-    import time
-
-    import jax
-
-    fallback = auto_batch_size(bytes_per_run, n_combinations, budget_bytes)
-    if simulate_batch is None or config is None or base_params is None:
-        return fallback
-    if not calibration_enabled():
-        return fallback
-    from hafc_jax import closed_loop
-
-    if simulate_batch is not closed_loop.simulate_batch:
-        return fallback
-    accelerator = jax.default_backend() != "cpu"
-    n_dev = n_batch_devices()
-    ceiling = auto_batch_size(bytes_per_run, n_combinations, budget_bytes, max_batch=MAX_BATCH)
-    candidates = batch_candidates(ceiling, n_dev, accelerator)
-    if len(candidates) < 2:
-        return fallback
-    if n_combinations < CALIBRATION_MIN_CHUNKS * candidates[-1]:
-        return fallback
-    if n_combinations * config.n_steps < CALIBRATION_MIN_RUN_STEPS:
-        return fallback
-    time_batch, steps, key = _closed_loop_timer(config, base_params)
-    key = (*key, tuple(candidates))
-    if key not in _calibrated:
-        t0 = time.perf_counter()
-        result = pick_batch_size(time_batch, candidates, steps)
-        result["seconds"] = time.perf_counter() - t0
-        result["steps"] = steps
-        _calibrated[key] = result
-        rates = ", ".join(f"{b}: {r:.3g}" for b, r in result["run_steps_per_s"].items())
-        _log().info(
-            "batch size %d from a %.1f s calibration over %d device(s) (run-steps/s %s)",
-            result["batch_size"], result["seconds"], n_dev, rates,
-        )  # fmt: skip
-    return int(_calibrated[key]["batch_size"])
-
-
-def last_calibrations() -> dict:
-    """The calibrations of this process so far (structure, devices, candidates) -> result."""
-    return dict(_calibrated)
-
-
-def _log():
-    import logging
-
-    return logging.getLogger("hafc_jax.sweep")

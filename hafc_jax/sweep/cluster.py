@@ -13,6 +13,9 @@ Faults: a worker that dies mid-task loses at most that task's unwritten chunk, a
 task again on another worker and the task resumes its shard. A client that dies leaves the
 results file (its merged blocks) and the shards; ``--resume`` merges every shard of the same
 spec and code (``spec_hash``, ``code_hash``), then runs only the combinations still not done.
+A worker that stops heartbeating is given up after the scheduler's worker TTL (``local:N``:
+LOCAL_WORKER_TTL) and its task runs elsewhere; a task that fails (a full shard folder) stops the
+sweep with one line once the tasks still running have ended. docs/cluster.md has the table.
 
 Dask is optional (``pip install -e ".[cluster]"``): this module imports it only when a cluster
 sweep starts.
@@ -20,10 +23,12 @@ sweep starts.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import math
 import os
+import re
 import sys
 import threading
 import time
@@ -48,7 +53,7 @@ from .runner import (
     config_to_json,
     plan_file,
 )
-from .spec import SpecError, SweepSpec, check_against_config, spec_hash
+from .spec import SpecError, SweepSpec, check_against_config, spec_difference, spec_hash
 
 INSTALL_HINT = (
     '--cluster needs Dask distributed, which is not installed: pip install -e ".[cluster]" '
@@ -59,6 +64,12 @@ INSTALL_HINT = (
 BLOCKS_PER_WORKER = 4
 MAX_BLOCK_CHUNKS = 64
 PROGRESS_TOPIC = "hafc-progress"
+# A ``local:N`` scheduler gives up on a worker that has not heartbeaten for this long (a stopped,
+# frozen or swapped-out process) and has its nanny kill and restart it; its task runs again
+# elsewhere (docs/cluster.md, "Faults"). Dask's default, 5 minutes, is what a scheduler of
+# yours uses unless its ``distributed.scheduler.worker-ttl`` says otherwise; the environment's
+# DASK_DISTRIBUTED__SCHEDULER__WORKER_TTL overrides this one too.
+LOCAL_WORKER_TTL = "60s"
 # JAX's monitoring event for an XLA compilation (jax._src.dispatch.BACKEND_COMPILE_EVENT)
 BACKEND_COMPILE_EVENT = "/jax/core/compile/backend_compile_duration"
 
@@ -123,8 +134,9 @@ def code_hash() -> str:
 
 @dataclass(frozen=True)
 class Job:
-    """What every task needs, sent to each worker once (scattered): parameters and layouts, and
-    ``simulate_batch`` by reference (an importable function; never compiled code)."""
+    """What every task needs, sent to each worker once (the result of one task, ``_the_job``):
+    parameters and layouts, and ``simulate_batch`` by reference (an importable function; never
+    compiled code)."""
 
     config: Any
     base_params: Any  # RunParams of NumPy scalars
@@ -172,6 +184,31 @@ def _worker_setup(job: Job) -> None:
         )
 
 
+@contextlib.contextmanager
+def _shard_io(path: Path):
+    """A failed write of a shard (a full or read-only file system, an I/O error: HDF5 reports
+    them as OSError, or RuntimeError for a failed flush, with a long message; the writer lock
+    as ResultsFileError naming the errno) as one line that names the shard folder and the
+    reason. Other errors (a shard of another sweep, one still being written) pass unchanged."""
+    from hafc_jax.io import ResultsFileError
+
+    try:
+        yield
+    except (OSError, RuntimeError, ResultsFileError) as exc:
+        text = " ".join(str(exc).split())
+        code = getattr(exc, "errno", None)
+        if not code:
+            m = re.search(r"errno = (\d+)|\[Errno (\d+)\]", text)
+            code = int(m.group(1) or m.group(2)) if m else None
+        if code is None and not isinstance(exc, OSError):
+            raise
+        reason = os.strerror(code) if code else text[:200]
+        raise ClusterError(
+            f"cannot write the shard folder {path.parent} ({reason}; shard {path.name} on "
+            f"{os.uname().nodename})"
+        ) from None
+
+
 def run_block(job: Job, start: int, stop: int, rows: np.ndarray) -> dict:
     """One task: the rows ``rows`` (sorted combination numbers in ``start .. stop - 1``) that are
     not done in the block's shard, chunk by chunk, into the shard. Returns its bookkeeping."""
@@ -184,15 +221,16 @@ def run_block(job: Job, start: int, stop: int, rows: np.ndarray) -> dict:
     compiles0 = _WORKER["compiles"]
     t_setup = time.perf_counter() - t0
     path = shard_path(job.shard_dir, start, stop)
-    writer = open_shard(
-        path,
-        job.layout,
-        job.attrs,
-        start=start,
-        stop=stop,
-        batch_size=job.batch_size,
-        wait_s=job.lock_wait_s,
-    )
+    with _shard_io(path):
+        writer = open_shard(
+            path,
+            job.layout,
+            job.attrs,
+            start=start,
+            stop=stop,
+            batch_size=job.batch_size,
+            wait_s=job.lock_wait_s,
+        )
     t_open = time.perf_counter() - t0 - t_setup
     t_call = t_wait = t_write = 0.0
     n_run = 0
@@ -216,7 +254,8 @@ def run_block(job: Job, start: int, stop: int, rows: np.ndarray) -> dict:
             jax.block_until_ready(result)
             t2 = time.perf_counter()
             out = chunk_rows(job.grid, job.base_params, chunk, result, job.stride, job.histories)
-            writer.write_chunk(chunk - start, *out)
+            with _shard_io(path):
+                writer.write_chunk(chunk - start, *out)
             t_wait += t2 - t1
             t_write += time.perf_counter() - t2
             n_run += len(chunk)
@@ -235,7 +274,11 @@ def run_block(job: Job, start: int, stop: int, rows: np.ndarray) -> dict:
             pending = (chunk, result)
         if pending is not None:
             write(*pending)
-    finally:
+    except BaseException:
+        with contextlib.suppress(Exception):  # the first error is the one to report
+            writer.close()
+        raise
+    with _shard_io(path):
         writer.close()
     _WORKER["tasks"] += 1
     return {
@@ -272,9 +315,10 @@ class ClusterReport(SweepReport):
     tasks: tuple[dict, ...] = field(default_factory=tuple)  # run_block's bookkeeping, + client's
 
 
-def _open_client(cluster):
+def _open_client(cluster, *, worker_ttl: str | None = None):
     """(client, close) for a Client, ``local:N`` (a LocalCluster of N one-thread worker
-    processes, started for the run) or a scheduler address."""
+    processes, started for the run, whose scheduler restarts a worker silent for ``worker_ttl``:
+    LOCAL_WORKER_TTL by default) or a scheduler address."""
     distributed = require_dask()
     if isinstance(cluster, distributed.Client):
         return cluster, lambda: None
@@ -289,6 +333,8 @@ def _open_client(cluster):
             raise ClusterError(f"--cluster local:N needs a worker count N >= 1, got {text!r}")
         import logging
 
+        if worker_ttl is None and "DASK_DISTRIBUTED__SCHEDULER__WORKER_TTL" not in os.environ:
+            worker_ttl = LOCAL_WORKER_TTL
         lc = distributed.LocalCluster(
             n_workers=n,
             threads_per_worker=1,
@@ -298,6 +344,7 @@ def _open_client(cluster):
             # one JAX device per one-thread worker: the N workers are the parallelism (a worker
             # inheriting hafc's one-host-device-per-core default would oversubscribe the cores)
             env={"HAFC_JAX_DEVICES": "1", "JAX_NUM_CPU_DEVICES": "1"},
+            scheduler_kwargs={"worker_ttl": worker_ttl} if worker_ttl else None,
         )
         client = distributed.Client(lc)
 
@@ -321,6 +368,16 @@ def _has_bokeh() -> bool:
     except ImportError:
         return False
     return True
+
+
+def _worker_addresses(client) -> list[str]:
+    """The addresses of every worker connected now, sorted (some Dask versions list only the
+    first five unless asked for all)."""
+    try:
+        info = client.scheduler_info(n_workers=-1)
+    except TypeError:  # a Dask without the argument lists them all
+        info = client.scheduler_info()
+    return sorted(info.get("workers", {}))
 
 
 def _dashboard(client) -> str | None:
@@ -423,6 +480,7 @@ def run_cluster_sweep(
         raise ResultsFileError(
             f"{out_path} exists; pass --resume to continue it or --overwrite to replace it"
         )
+    _check_shard_folder(shards_at)
     # Shards left by an earlier run: checked before anything is touched.
     infos = [read_shard(p) for p in list_shards(shards_at)]
     if infos and not (resume or overwrite):
@@ -443,7 +501,9 @@ def run_cluster_sweep(
     stride = spec.output.history_stride
     layout = attrs = None
     if resume and out_path.exists():
-        writer = SweepWriter.resume(out_path, digest)
+        writer = SweepWriter.resume(
+            out_path, digest, lambda a: spec_difference(spec, config_json, a)
+        )
         given = batch_size is not None
         try:
             batch_size = min(batch_size or int(np.asarray(_stored_batch(out_path))), grid.size)
@@ -529,7 +589,7 @@ def run_cluster_sweep(
             compilation_cache = bool(jax.config.jax_compilation_cache_dir)
 
         client, close_client = _open_client(cluster)
-        n_workers = len(client.scheduler_info().get("workers", {}))
+        n_workers = len(_worker_addresses(client))
         if block_size is None:
             n_chunks = math.ceil(len(todo) / batch_size)
             block = default_block_chunks(n_chunks, n_workers) * batch_size
@@ -594,11 +654,53 @@ def run_cluster_sweep(
             close_client()
 
 
+def _check_shard_folder(d: Path) -> None:
+    """The shard folder can be made and takes a new file, as the client sees it (each worker's
+    own view is checked by its first shard); else one line naming it, before anything is
+    written. A folder made for the probe is removed again (it is made when tasks start)."""
+    probe = d / f".hafc-probe-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+    made = not d.exists()
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        probe.write_bytes(b"")
+        probe.unlink()
+        if made:
+            d.rmdir()
+    except OSError as exc:
+        raise ClusterError(
+            f"the shard folder {d} is not writable ({exc.strerror or exc}); nothing was run. "
+            "Fix it or choose another with --shard-dir"
+        ) from None
+
+
+def _wait_for_tasks(client, run_id: str, timeout_s: float) -> None:
+    """Until no worker executes a block task of this run (cancelled ones run to their end: a
+    thread cannot be stopped), so that their shards are closed for a --resume."""
+    prefix = f"hafc-block-{run_id}-"
+
+    def running(dask_worker):
+        st = dask_worker.state
+        return sum(str(ts.key).startswith(prefix) for ts in (*st.executing, *st.long_running))
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            if not any(client.run(running).values()):
+                return
+        except Exception:  # the cluster is going away: nothing to wait for
+            return
+        time.sleep(0.2)
+
+
 def _recovered(writer) -> dict:
     who = writer.recovered
     if who is None:
         return {}
     return {"recovered": who if isinstance(who, str) else who.describe()}
+
+
+def _the_job(job: Job) -> Job:
+    return job
 
 
 def _drive(client, job, blocks, writer, n_total, n_done0, out_path, progress, shard_path):
@@ -638,10 +740,19 @@ def _drive(client, job, blocks, writer, n_total, n_done0, out_path, progress, sh
     t0 = time.perf_counter()
     first_dt = None
     tasks = []
-    futures = []
+    futures = {}
     try:
-        job_f = client.scatter(job, broadcast=True, hash=False)
+        # The job as a task holding it, not scattered data: Dask's active memory manager drops
+        # the replicas of scattered data down to one, and data that was scattered cannot be
+        # recomputed, so losing the worker that held the last copy cancelled every task left;
+        # a task's result is recomputed from its spec (kept by the scheduler) when it is lost.
+        job_f = client.submit(_the_job, job, key=f"hafc-job-{job.run_id}", pure=False)
         submitted = {}
+        # The blocks dealt round-robin over the workers present now, as a loose restriction (a
+        # lost worker's blocks go to the others; work stealing may still move them): left to
+        # itself the scheduler placed every block beside the job's one copy (its dependency),
+        # seen in CI as all 7 blocks of a sweep on one of 4 workers.
+        workers = _worker_addresses(client)
         for i, (start, stop, rows) in enumerate(blocks):
             fut = client.submit(
                 run_block,
@@ -652,14 +763,25 @@ def _drive(client, job, blocks, writer, n_total, n_done0, out_path, progress, sh
                 key=f"hafc-block-{job.run_id}-{start}",
                 pure=False,
                 priority=-i,  # in grid order
+                workers=[workers[i % len(workers)]] if workers else None,
+                allow_other_workers=True,
             )
-            futures.append(fut)
+            futures[fut.key] = fut
             submitted[fut.key] = time.perf_counter()
-        for fut in as_completed(futures):
+        for fut in as_completed(list(futures.values())):
             try:
                 res = fut.result()
+                # Released before its shard is merged: a finished task's result held by a
+                # worker that dies later would otherwise be recomputed (Dask recomputes a lost
+                # key that a client still holds), running the block again into a new shard
+                # after it was merged and removed.
+                futures.pop(fut.key).release()
             except Exception as exc:
                 start = int(str(fut.key).rsplit("-", 1)[1])
+                # the others are cancelled; those running are waited for (their shards, for
+                # the resume, are then closed: a resume refuses a shard still being written)
+                client.cancel(list(futures.values()))
+                _wait_for_tasks(client, job.run_id, job.lock_wait_s)
                 raise ClusterError(
                     f"block {start}.. failed on the cluster ({type(exc).__name__}: "
                     f"{' '.join(str(exc).split())[:300]}); the merged blocks are kept in "
@@ -685,7 +807,7 @@ def _drive(client, job, blocks, writer, n_total, n_done0, out_path, progress, sh
             if first_dt is None:
                 first_dt = time.perf_counter() - t0
     except BaseException:
-        client.cancel(futures)
+        client.cancel(list(futures.values()))
         raise
     finally:
         bar.close()

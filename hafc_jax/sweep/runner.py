@@ -20,7 +20,7 @@ import numpy as np
 from ..parameters import CONDITION_FIELDS
 from . import budget
 from .chunking import (
-    choose_batch_size,
+    auto_batch_size,
     default_max_batch,
     iter_chunks,
     memory_budget_bytes,
@@ -28,7 +28,7 @@ from .chunking import (
     tree_nbytes,
 )
 from .grid import Grid, expand
-from .spec import SpecError, SweepSpec, check_against_config, spec_hash
+from .spec import SpecError, SweepSpec, check_against_config, spec_difference, spec_hash
 
 
 @dataclass(frozen=True)
@@ -135,7 +135,9 @@ def run_sweep(
     stride = spec.output.history_stride
 
     if resume and out_path.exists():
-        writer = SweepWriter.resume(out_path, digest)  # refuses a different spec, untouched
+        writer = SweepWriter.resume(
+            out_path, digest, lambda a: spec_difference(spec, config_json, a)
+        )  # refuses a different spec, untouched
         try:
             given = batch_size is not None
             batch_size = batch_size or int(np.asarray(_stored_batch(out_path)))
@@ -249,10 +251,7 @@ def plan_file(
     given = batch_size is not None
     if batch_size is None:
         budget_bytes = min(budget_bytes or memory_budget_bytes(), cap)
-        batch_size = choose_batch_size(  # memory estimate, or timed (chunking.py)
-            per_run, grid.size, budget_bytes, config=config, base_params=base_params,
-            simulate_batch=simulate_batch,
-        )  # fmt: skip
+        batch_size = auto_batch_size(per_run, grid.size, budget_bytes)  # memory estimate
     budget.check_chunk(per_run, batch_size, cap, given=given)
     metric_shapes = {k: (v.shape[1:], v.dtype) for k, v in _fields(shapes.metrics).items()}
     history_shapes = None

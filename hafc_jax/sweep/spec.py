@@ -52,6 +52,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from .. import parameters as names
+from .._textfile import loads_toml, read_text
 
 # The run parameters (hafc_jax/parameters.py: one list for the spec, the closed loop, the
 # files and the plots). The spec is validated before the closed loop (JAX) is imported.
@@ -167,6 +168,47 @@ def spec_hash(spec: SweepSpec, resolved_config_json: str = "") -> str:
         default=str,
     )
     return hashlib.sha256(payload.encode()).hexdigest()
+
+
+def spec_difference(spec: SweepSpec, config_json: str, stored: dict) -> str:
+    """What differs between a results file's spec and config (its ``spec_json`` and
+    ``config_json`` attributes, ``stored``) and these, in words: the keys that ``--resume``
+    refuses over, e.g. ``overrides.duration_s: 10.0 in the file, 6.0 now``; empty if nothing
+    can be told (a file from another version)."""
+    try:
+        old_spec = SweepSpec.model_validate_json(stored["spec_json"]).identity()
+        old_config = json.loads(stored["config_json"])
+    except (KeyError, TypeError, ValueError):
+        return ""
+    diffs = _dict_diff(old_spec, spec.identity(), "") + _dict_diff(
+        old_config, json.loads(config_json), "config "
+    )
+    if not diffs:
+        return ""
+    shown = "; ".join(diffs[:4]) + (f"; and {len(diffs) - 4} more" if len(diffs) > 4 else "")
+    return f"was made with other settings: {shown}"
+
+
+def _dict_diff(old: Any, new: Any, where: str) -> list[str]:
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for k in sorted(set(old) | set(new), key=str):
+            sub = f"{where}{'.' if where and not where.endswith(' ') else ''}{k}"
+            if k not in old:
+                out.append(f"{sub}: not in the file, {_short(new[k])} now")
+            elif k not in new:
+                out.append(f"{sub}: {_short(old[k])} in the file, not set now")
+            else:
+                out += _dict_diff(old[k], new[k], sub)
+        return out
+    if old != new:
+        return [f"{where}: {_short(old)} in the file, {_short(new)} now"]
+    return []
+
+
+def _short(v: Any) -> str:
+    text = json.dumps(v, default=str)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _fail(where: str, msg: str) -> SpecError:
@@ -373,7 +415,7 @@ def _validated(model, raw, where: str):
 
 def loads_spec(text: str, *, where: str = "") -> SweepSpec:
     try:
-        data = tomllib.loads(text)
+        data = loads_toml(text)
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"{where + ': ' if where else ''}invalid TOML: {exc}") from None
     return parse_spec(data, where=where, source_toml=text)
@@ -384,14 +426,14 @@ def load_spec(path: str | Path) -> SweepSpec:
     path = Path(path)
     if not path.is_file():
         raise SpecError(f"sweep spec not found: {path}")
-    return loads_spec(path.read_text(), where=str(path))
+    return loads_spec(read_text(path, "sweep spec", SpecError), where=str(path))
 
 
 # The README's main-job command (`hafc sweep` with no argument, hafc_jax/cli/_default_job.py)
 # runs two sweeps on the damaged GTM (configs/gtm_damaged_wing.toml, dt = 10 ms):
 # DEFAULT_SPEC_TOML, the paper's Fig. 4 curves (direct law, mu = 0, Gamma over decades incl. no
 # adaptation, with histories, the config's 20 s), and DEFAULT_MAP_TOML, a Gamma x mu map of
-# 32 x 32 = 1024 combinations over 10 s (the doublet, 1-9 s, and 1 s after: half the cost, so
+# 32 x 32 = 1024 combinations over 10 s (the doublet, 1-5 s, and 5 s after: half the cost, so
 # that the job stays under 3 minutes on a shared 2-core machine), metrics only (a small file),
 # which `hafc analyze`'s analysis then covers.
 DEFAULT_SPEC_TOML = """\
