@@ -9,10 +9,12 @@ Regenerate: ``python -m hafc_jax.docs_config`` (writes docs/config.md of the che
 from __future__ import annotations
 
 import math
+import types
 import typing
 from pathlib import Path
 
 from . import parameters as names
+from .laws import LAWS
 
 # Sections in the order of the config files' [tables] (a table name is for the reader only:
 # `learning.gamma` and `gamma` are the same key).
@@ -20,7 +22,7 @@ SECTIONS = {
     "plant": ("plant", "linear_model", "eas_kt", "altitude_ft", "damage_case", "damage_onset_s",
               "inversion_model"),
     "integration": ("dt", "duration_s", "save_every", "controller", "checkpoint"),
-    "laws": ("direct", "indirect", "indirect_basis", "direct_basis_gain"),
+    "laws": ("laws", "direct", "indirect", "indirect_basis", "direct_basis_gain"),
     "gains": ("kp", "ki", "ref_a", "inversion_floor"),
     "command": ("command", "doublet_start_s", "doublet_half_period_s", "doublet_amplitude",
                 "multisine_amplitude", "multisine_freqs_hz", "multisine_start_s"),
@@ -29,7 +31,8 @@ SECTIONS = {
                                  "gyro_noise_std", "seed"),
     "bounds": ("bound_rate", "bound_angle", "bound_speed_fraction", "bound_weight"),
     "metrics": ("hf_cutoff_factor", "pe_window_s"),
-    "learning": ("gamma", "mu", "lam", "eta", "r"),
+    # every law's learning parameters: the paper's, then those the laws declare (hafc_jax/laws)
+    "learning": tuple(f.name for f in names.RUN_FIELDS if f.group == "learning"),
 }  # fmt: skip
 
 # Keys that are not run parameters: (unit, what it is, allowed values beyond the type).
@@ -45,8 +48,14 @@ OTHER = {
     "controller": ("", "controller in continuous time (inside the RK4 stages), or sampled: "
                    "evaluated once a step at t_k, its command held over the step", ""),
     "checkpoint": ("", "rematerialise the scan's steps under jax.grad (memory for time)", ""),
-    "direct": ("", "the direct adaptive law (15) on", ""),
-    "indirect": ("", "indirect law: none, the Lyapunov law (17)-(18), or RLS (22)-(24)", ""),
+    "laws": ("", "the adaptive laws by name (hafc_jax/laws/registry.py); when not empty it "
+             "replaces direct and indirect, which otherwise name them (the keys before it, "
+             "still read)",
+             "names of " + ", ".join(f"'{n}'" for n in LAWS)),
+    "direct": ("", "the direct adaptive law (15) on (read when laws is not given: the law "
+               "'direct')", ""),
+    "indirect": ("", "indirect law: none, the Lyapunov law (17)-(18), or RLS (22)-(24) (read "
+                 "when laws is not given: the law 'lyapunov' or 'rls')", ""),
     "indirect_basis": ("", "basis of the indirect law: auto (reduced on the linear plant, the "
                        "paper's GTM basis on the GTM), reduced, gtm", ""),
     "kp": ("1/s", "proportional gain K_p per axis [p, q, r] (also kp_p, kp_q, kp_r)",
@@ -83,6 +92,9 @@ _RULES = {
 def _type(annotation) -> tuple[str, str]:
     """(type text, allowed choices) of a SimConfig annotation."""
     origin = typing.get_origin(annotation)
+    args = [a for a in typing.get_args(annotation) if a is not type(None)]
+    if origin is types.UnionType and len(args) == 1:  # ``X | None``: a key that may be absent
+        return _type(args[0])
     if origin is typing.Literal:
         choices = typing.get_args(annotation)
         return "string", " \\| ".join(f"`{c!r}`".replace("'", '"') for c in choices)

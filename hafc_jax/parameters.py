@@ -14,7 +14,15 @@ read their names, symbols and validation rules from here.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+
+from ._fields import ALTITUDE as ALTITUDE
+from ._fields import DAMAGE as DAMAGE
+from ._fields import FINITE as FINITE
+from ._fields import INTEGER as INTEGER
+from ._fields import NONNEGATIVE as NONNEGATIVE
+from ._fields import POSITIVE as POSITIVE
+from ._fields import Field as Field
+from .laws.registry import LAW_FIELDS
 
 # 0 is the undamaged aircraft, 1..6 NASA's damage cases (hafc_jax/data/gtm_t2/README.md).
 DAMAGE_CASES = range(0, 7)
@@ -25,27 +33,6 @@ TROPOPAUSE_FT = 36089.0  # the atmosphere model is the troposphere's (aircraft/a
 
 # a run's status (closed_loop.Metrics.status; -1 in a results file: not run yet)
 STATUS_NAMES = {0: "ok", 1: "diverged", 2: "non-finite", 3: "trim failed"}
-
-# rules: what a value must satisfy wherever it enters (config, --set, grid, Python API)
-NONNEGATIVE = "nonnegative"  # finite and >= 0
-POSITIVE = "positive"  # finite and > 0
-FINITE = "finite"
-INTEGER = "integer"  # any integer (a seed)
-DAMAGE = "damage_case"  # an integer in DAMAGE_CASES
-ALTITUDE = "altitude"  # 0 <= h < tropopause
-
-
-@dataclass(frozen=True)
-class Field:
-    """One run parameter."""
-
-    name: str
-    group: str  # the sub-tree of closed_loop.Params it feeds
-    rule: str
-    unit: str
-    symbol: str  # the paper's symbol, for plots and tables
-    label: str  # a few words for a reader
-    integer: bool = False
 
 
 def _axes(stem: str, group: str, rule: str, unit: str, symbol: str, label: str) -> list[Field]:
@@ -62,6 +49,8 @@ RUN_FIELDS: tuple[Field, ...] = (
     Field("lam", "learning", NONNEGATIVE, "", "Λ", "Lyapunov indirect learning rate"),
     Field("eta", "learning", NONNEGATIVE, "", "η", "indirect e-modification"),
     Field("r", "learning", NONNEGATIVE, "", "R", "normalisation / RLS initial covariance"),
+    # the learning parameters that the laws beyond the paper bring (hafc_jax/laws/registry.py)
+    *LAW_FIELDS,
     # PI gains and the reference model (Eqs. (5), (6), (9))
     *_axes("kp", "gains", POSITIVE, "1/s", "K_p", "proportional gain"),
     *_axes("ki", "gains", POSITIVE, "1/s^2", "K_i", "integral gain"),

@@ -12,6 +12,7 @@ from hafc_jax.closed_loop import (
     simulate_batch,
     stack_params,
 )
+from hafc_jax.control._direct import DirectState
 
 BASE = dict(linear_model="nasa_synthetic", duration_s=10.0, save_every=1)
 
@@ -116,7 +117,7 @@ def test_ideal_direct_weights_cancel_the_modelling_error():
     s = structure(cfg)
 
     def run(params, W0):  # start the direct weights at W0 (traced): the initial state is an input
-        z0 = initial_state(s, built.plant, params)._replace(W=W0)
+        z0 = initial_state(s, built.plant, params)._replace(laws=(DirectState(W0),))
         return closed_loop.run(s, built.plant, params, z0)
 
     f = jax.jit(run)

@@ -76,9 +76,38 @@ def test_spec_errors():
         (good.replace("steps = 3", 'optimizer = "nope"'), "optax"),
         (good.replace("gamma = {", "gamma_x = {"), "unknown run parameter"),
         (good.replace("[100.0, 5000.0]", "[100.0, 5e5]"), "outside the bounds"),
+        # issue 22: pydantic's raw "Extra inputs are not permitted", with no suggestion
+        (good.replace("steps = 3", "step = 3"),
+         r"unknown key 'tune.step' \(did you mean 'steps'\?\); \[tune\] takes: .*steps"),
     ):  # fmt: skip
         with pytest.raises(TuneSpecError, match=msg):
             parse_tune_spec(bad)
+
+
+def test_a_horizon_too_short_for_the_check_is_refused_before_any_run(
+    linear_spec_path, tmp_path, capsys, monkeypatch
+):
+    """The final check (and verify) bisect the delay on the doublet's end + 4.5 s: on this 1.5 s
+    spec `hafc tune` says so in one line, exit 2, before tuning (it said it after the search, or
+    raised numpy's ValueError) and leaves nothing behind."""
+    from hafc_jax.cli.main import main
+    from hafc_jax.tuning import tuner
+
+    def no_run(*a, **k):
+        raise AssertionError("tuned before refusing")
+
+    monkeypatch.setattr(tuner, "tune", no_run)
+    text = linear_spec_path.read_text()
+    final = tmp_path / "final.toml"  # the final check, at its default check_iterations
+    final.write_text(text.replace("check_iterations = 0\n", ""))
+    verify = tmp_path / "verify.toml"  # verify rounds, whatever --no-check says
+    verify.write_text(text.replace("check_iterations = 0", "verify = 2"))
+    out = tmp_path / "new" / "t.h5"
+    for argv in (["tune", str(final)], ["tune", str(verify), "--no-check"]):
+        assert main([*argv, "-o", str(out), "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "needs duration_s >= doublet end + 4.5 s (5.7 s)" in err[0]
+        assert not out.parent.exists()
 
 
 def test_tuner_streams_iterates_respects_bounds_and_plots(linear_spec_path, tmp_path):
@@ -164,3 +193,25 @@ def test_sqp_lands_on_the_active_constraint_at_a_kkt_point(linear_spec_path, tmp
     chk = check(spec, best["params"], iterations=0)  # the NumPy analysis of a fresh run
     assert chk["feasible_by_analysis"]
     assert chk["delay_margin_s"] == pytest.approx(dm, rel=1e-9)
+
+
+def test_grad_evaluates_the_scans_starts_as_tune_does(linear_spec_path, tmp_path, capsys):
+    # issue 22: `hafc grad` with the documented spec (`scan = 6`) evaluated random points,
+    # not the scan's starts that `tune` uses
+    import json
+
+    from hafc_jax.cli.main import main
+    from hafc_jax.tuning.gradient import to_params
+    from hafc_jax.tuning.spec import load_tune_spec
+    from hafc_jax.tuning.tuner import scan_starts
+
+    text = linear_spec_path.read_text()
+    text = text.replace(", start = [100.0, 5000.0]", "").replace(", start = [0.0, 0.05]", "")
+    spec_path = linear_spec_path.parent / "scan.toml"
+    spec_path.write_text(text.replace("steps = 3", "steps = 3\nscan = 2\nstarts = 2"))
+    assert main(["grad", str(spec_path), "--json"]) == 0
+    points = json.loads(capsys.readouterr().out)["points"]
+    spec = load_tune_spec(spec_path)
+    want = np.asarray(to_params(scan_starts(spec)[0], spec.coords))
+    got = np.array([[p["params"][n] for n in spec.names] for p in points])
+    np.testing.assert_allclose(got, want, rtol=1e-12)

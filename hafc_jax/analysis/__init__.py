@@ -4,6 +4,7 @@ See docs/analysis.md for what each function computes and docs/errata.md for the
 corrections to the paper's formulas.
 """
 
+from ._precision import PrecisionError as PrecisionError
 from .approximations import REGIMES as REGIMES
 from .approximations import Approximation as Approximation
 from .approximations import approximation_errors as approximation_errors

@@ -15,11 +15,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._precision import check_precision
 from .approximations import REGIMES, exact_radius, relative_errors
+from .coupling import case_of, coupling_of, law_names
 from .loops import loop_learning_rate, loop_plant_input
 from .margins import Margins, margins
 from .roots import poly_roots
-from .transition import LAWS, characteristic_polynomial, law_coupling
+from .transition import characteristic_polynomial
 
 
 class Inputs(NamedTuple):
@@ -71,29 +73,42 @@ class BatchAnalysis(NamedTuple):
     margins: LoopMargins
 
 
-def analyze_batch(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law):
-    """``analyze``'s result flattened into named real arrays (``io.flatten_analysis``)."""
+def analyze_batch(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law, **law_params):
+    """``analyze``'s result flattened into named real arrays (``io.flatten_analysis``).
+    Float64 only, as ``analyze`` (``PrecisionError`` when JAX's x64 is off)."""
+    check_precision("analyze_batch")
     from ..io.analysis_store import flatten_analysis
 
-    return flatten_analysis(analyze(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law))
+    return flatten_analysis(
+        analyze(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law, **law_params)
+    )
 
 
-def analyze(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law) -> BatchAnalysis:
+def analyze(
+    kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law, **law_params
+) -> BatchAnalysis:
     """Per-axis bounded linear analysis of a batch.
 
     Every input is a scalar (all runs and axes), ``(N, 1)`` (one value per run, all axes),
     ``(1, 3)`` (one value per axis ``[p, q, r]``, all runs, e.g. the gains) or ``(N, 3)``; they
     broadcast to ``(N, 3)``. A 1-D array is refused: ``(3,)`` could be three runs or three axes.
-    ``law`` in ``("direct", "indirect", "hybrid_rls")``.
+    ``law`` in ``("direct", "indirect", "hybrid_rls")`` (the paper's cases), or a tuple of law
+    names (``hafc_jax/laws``: their coupling is the sum of the laws' ``coupling``,
+    ``coupling.coupling_of``), whose own learning parameters (``nu``, ``sigma``, ...) come as
+    keywords ``law_params``, broadcast as the others.
 
     Arrays are ``(N, 3)`` unless noted: ``charpoly`` ``(N, 3, 4)``, ``eig`` ``(N, 3, 3)``
     (exact roots); margins are ``margins.Margins`` of the learning-rate loop and of the
     plant-input loop. The stored names (``io.flatten_analysis``) are listed in docs/analysis.md.
+
+    Runs in float64 only: raises ``PrecisionError`` (a ``ValueError``) when JAX's x64 is off
+    (``hafc_jax.enable_x64()`` switches it on) unless ``HAFC_JAX_X64=0`` asks for float32.
     """
-    if law not in LAWS:
-        raise ValueError(f"unknown law {law!r}; expected one of {LAWS}")
-    names = ("kp", "ki", "gamma", "mu", "lam", "r", "alpha0", "alpha1", "gamma_pe")
-    given = (kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe)
+    check_precision("analyze")
+    law = case_of(law_names(law))  # a paper case stays its name; ValueError if unknown
+    extra = tuple(law_params)
+    names = ("kp", "ki", "gamma", "mu", "lam", "r", "alpha0", "alpha1", "gamma_pe", *extra)
+    given = (kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, *law_params.values())
     vals = [_runs_by_axes(n, v) for n, v in zip(names, given, strict=True)]
     try:
         n_runs = np.broadcast_shapes(*(v.shape for v in vals))[0]
@@ -102,9 +117,9 @@ def analyze(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law) -> BatchAn
         raise ValueError(f"analyze_batch: the numbers of runs differ ({shapes})") from None
     vals = [np.broadcast_to(v, (n_runs, 3)) for v in vals]
     p = dict(zip(names, vals, strict=True))
-    inputs = Inputs(**{k: np.ascontiguousarray(v) for k, v in p.items()})
+    inputs = Inputs(**{k: np.ascontiguousarray(p[k]) for k in Inputs._fields})
     learn = {k: p[k] for k in ("gamma", "mu", "lam", "r", "alpha0", "alpha1", "gamma_pe")}
-    g, c = law_coupling(law, **learn)
+    g, c = coupling_of(law, {**learn, **{k: p[k] for k in extra}, "kp": p["kp"], "ki": p["ki"]})
     chi = characteristic_polynomial(p["kp"], p["ki"], g, c)
     eig = poly_roots(chi)
     rad = exact_radius(eig)
@@ -123,7 +138,7 @@ def analyze(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law) -> BatchAn
             err_radius=np.asarray(jnp.abs(ap.radius - rad) / rad),
         )
     loops = {
-        "lr": loop_learning_rate(law, p["kp"], p["ki"], **learn),
+        "lr": loop_learning_rate(law, p["kp"], p["ki"], **learn, **{k: p[k] for k in extra}),
         "plant": loop_plant_input(p["kp"], p["ki"], g, c),
     }
     m = {k: jax.tree_util.tree_map(np.asarray, margins(*nd)) for k, nd in loops.items()}

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .coupling import case_of
 from .transition import LAWS
 
 
@@ -64,6 +65,28 @@ def analysis_law(direct: bool, indirect: str) -> str:
     )
 
 
+def config_law(config) -> str | tuple[str, ...]:
+    """The analysis' law of a closed-loop config (a ``SimConfig``, or the dict a results file
+    stores): the paper's case name where the config's laws are one (``"direct"``,
+    ``"indirect"``, ``"hybrid_rls"``), else the tuple of law names; ValueError where the laws
+    have no analysis (``coupling.case_of``)."""
+    if isinstance(config, dict):
+        names = config.get("laws") or ()
+        if not names:  # the keys before ``laws`` (SimConfig.law_names)
+            indirect = config.get("indirect", "none")
+            names = (("direct",) if config.get("direct") else ()) + (
+                (indirect,) if indirect != "none" else ()
+            )
+    else:
+        names = config.law_names
+    return case_of(names)
+
+
+def law_label(law) -> str:
+    """A law as one word for files and messages: a paper case, or the law names joined by +."""
+    return law if isinstance(law, str) else "+".join(law)
+
+
 def pe_levels(pe_alpha0, pe_alpha1, pe_gamma, *, gamma_mode: str = DEFAULT_GAMMA_MODE) -> dict:
     """Metrics ``(N, 3)`` -> ``{"alpha0", "alpha1", "gamma_pe"}`` each ``(N, 3)`` float64.
 
@@ -95,13 +118,12 @@ def learning_inputs(params: dict, law: str) -> dict:
     (the analysis is for a constant ``R``; (23) makes it decrease). Returned arrays ``(N, 1)``
     broadcast against the ``(N, 3)`` axes. JAX arrays (traced or not) give JAX arrays.
     """
+    if not isinstance(law, str):  # a combination beyond the paper's: every parameter as given
+        return _learning_columns(params, {*params, "gamma", "mu", "lam", "r"})
     if law not in LAWS:
         raise ValueError(f"unknown law {law!r}; expected one of {LAWS}")
-    xp = _xp(*(params.get(k, 0.0) for k in ("gamma", "mu", "lam", "r")))
-    out = {}
-    for k in ("gamma", "mu", "lam", "r"):
-        v = xp.asarray(params.get(k, 0.0), np.float64)
-        out[k] = v.reshape(-1, 1) if v.ndim else v
+    out = _learning_columns(params, ("gamma", "mu", "lam", "r"))
+    xp = _xp(*out.values())
     if law == "indirect":
         out["gamma"] = xp.zeros_like(out["gamma"])
         out["mu"] = xp.zeros_like(out["mu"])
@@ -111,6 +133,16 @@ def learning_inputs(params: dict, law: str) -> dict:
             out["r"] = xp.zeros_like(out["r"])
         else:
             out["mu"] = xp.zeros_like(out["mu"])  # (72) is the direct law with mu = 0
+    return out
+
+
+def _learning_columns(params: dict, keys) -> dict:
+    """``params[k]`` (0 where absent) as ``(N, 1)`` columns (scalars stay scalars)."""
+    xp = _xp(*(params.get(k, 0.0) for k in keys))
+    out = {}
+    for k in keys if isinstance(keys, tuple) else sorted(keys):
+        v = xp.asarray(params.get(k, 0.0), np.float64)
+        out[k] = v.reshape(-1, 1) if v.ndim else v
     return out
 
 

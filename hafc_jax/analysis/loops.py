@@ -18,6 +18,7 @@ Coefficients are highest power first, shape ``(..., 4)`` (zero-padded), ready fo
 
 import jax.numpy as jnp
 
+from .coupling import coupling_of, learning_rate_of
 from .lyapunov import pi_lyapunov
 from .transition import characteristic_polynomial
 
@@ -71,10 +72,18 @@ def loop_hybrid_rls(kp, ki, gamma, alpha0, r, alpha1):
     return loop_adaptive_signal(kp, ki, gamma * alpha0, c)
 
 
-def loop_learning_rate(
-    law, kp, ki, *, gamma=0.0, mu=0.0, lam=0.0, r=0.0, alpha0=1.0, alpha1=1.0, gamma_pe=1.0
-):
-    """The learning-rate loop of ``law`` (see module docstring) -> ``(num, den)``."""
+def loop_learning_rate(law, kp, ki, **p):
+    """The learning-rate loop of ``law`` (see module docstring) -> ``(num, den)``: a paper
+    case by its printed form, a tuple of law names (``coupling.py``) as
+    ``H = (chi - chi_0) / chi_0`` with ``chi_0`` at its learning rate 0. ``p``: ``gamma``,
+    ``mu``, ``lam``, ``r`` (default 0), ``alpha0``, ``alpha1``, ``gamma_pe`` (default 1) and the
+    laws' own learning parameters."""
+    p = {"gamma": 0.0, "mu": 0.0, "lam": 0.0, "r": 0.0, "alpha0": 1.0, "alpha1": 1.0,
+         "gamma_pe": 1.0, **p}  # fmt: skip
+    if not isinstance(law, str):
+        return loop_of_laws(law, kp, ki, p)
+    gamma, mu, lam, r = p["gamma"], p["mu"], p["lam"], p["r"]
+    alpha0, alpha1, gamma_pe = p["alpha0"], p["alpha1"], p["gamma_pe"]
     if law == "direct":
         return loop_direct(kp, ki, gamma, mu, alpha0, gamma_pe)
     if law == "indirect":
@@ -82,3 +91,15 @@ def loop_learning_rate(
     if law == "hybrid_rls":
         return loop_hybrid_rls(kp, ki, gamma, alpha0, r, alpha1)
     raise ValueError(f"unknown law {law!r}")
+
+
+def loop_of_laws(law, kp, ki, p):
+    """The learning-rate loop of any combination with an analysis (``coupling.case_of``):
+    ``H = (chi - chi_0) / chi_0``, ``chi_0`` the characteristic polynomial at the combination's
+    learning rate 0 (what the other laws damp stays in it, as for hybrid RLS)."""
+    p = {**p, "kp": kp, "ki": ki}
+    g, c = coupling_of(law, p)
+    g0, c0 = coupling_of(law, {**p, learning_rate_of(law): jnp.zeros_like(jnp.asarray(g))})
+    chi = characteristic_polynomial(kp, ki, g, c)
+    chi0 = characteristic_polynomial(kp, ki, g0, c0)
+    return chi - chi0, chi0

@@ -66,6 +66,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._poly import pad_to, poly_val
+from ._precision import check_precision
 from ._real_roots import horner, nonnegative_roots, root_bound, sort_ascending
 from .roots import companion_roots_jnp, cpu_device
 
@@ -490,7 +491,11 @@ def margins(num, den, method="auto"):
     padded to a power-of-two batch (``bucket_size``), so a new batch size compiles nothing
     new; inside a trace (``jax.grad`` of a function calling ``margins``) the call is
     ``margins_traced`` on the given shape.
+
+    Runs in float64 only: raises ``PrecisionError`` (a ``ValueError``) when JAX's x64 is off
+    (``hafc_jax.enable_x64()`` switches it on) unless ``HAFC_JAX_X64=0`` asks for float32.
     """
+    check_precision("margins")
     if method not in METHODS:
         raise ValueError(f"margins: method {method!r} is not one of {METHODS}")
     if isinstance(num, jax.core.Tracer) or isinstance(den, jax.core.Tracer):
@@ -526,7 +531,9 @@ def _scatter(m, sub, where):
 
 
 def margins_flagged(num, den):
-    """Which systems the fast path hands to the eigensolver (bool, the batch shape)."""
+    """Which systems the fast path hands to the eigensolver (bool, the batch shape). Float64
+    only, as ``margins``."""
+    check_precision("margins_flagged")
     num, den = _aligned(np.asarray(num, np.float64), np.asarray(den, np.float64))
     batch, n = num.shape[:-1], num.shape[-1]
     num, den = num.reshape(-1, n), den.reshape(-1, n)

@@ -14,6 +14,10 @@ from ._config import SimConfig as SimConfig
 from ._config import load_config as load_config
 from ._config import make_config as make_config
 from ._config import parse_overrides as parse_overrides
+from ._devices import batch_devices as batch_devices
+from ._devices import chunk_rows as chunk_rows
+from ._devices import chunk_sizes as chunk_sizes
+from ._devices import run_chunked as run_chunked
 from ._loop import LoopState as LoopState
 from ._loop import initial_state as initial_state
 from ._metrics import STATUS_DIVERGED as STATUS_DIVERGED

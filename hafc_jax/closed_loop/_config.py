@@ -17,7 +17,9 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, model_validator
 
 from .. import parameters as names
+from .._textfile import loads_toml, read_text
 from ..aircraft.actuators import POSITION_LIMIT_RAD, RATE_LIMIT_RAD_S, TIME_CONSTANT_S
+from ..laws import LAW_FIELDS, LAWS
 
 Vec3 = tuple[float, float, float]
 DEG = math.pi / 180.0
@@ -56,7 +58,9 @@ class SimConfig(BaseModel):
     save_every: int = 5
     controller: Literal["continuous", "sampled"] = "continuous"
     checkpoint: bool = False
-    # laws
+    # laws: ``laws`` names them (hafc_jax/laws/registry.py); when it is empty (the default),
+    # the keys before it, ``direct`` and ``indirect``, do (``law_names``)
+    laws: tuple[str, ...] = ()
     direct: bool = False
     indirect: Literal["none", "lyapunov", "rls"] = "none"
     indirect_basis: Literal["auto", "reduced", "gtm"] = "auto"
@@ -97,6 +101,9 @@ class SimConfig(BaseModel):
     lam: float = 0.0
     eta: float = 0.0
     r: float = 0.0
+    # the learning parameters of the laws beyond the paper (each law declares its own)
+    __annotations__.update({f.name: "float" for f in LAW_FIELDS})
+    vars().update({f.name: f.default for f in LAW_FIELDS})
     doublet_amplitude: float = 0.05  # rad/s of pitch-rate command
     delay_s: float = 0.0
     gyro_noise_std: float = 0.0
@@ -115,7 +122,7 @@ class SimConfig(BaseModel):
             if field is None:
                 continue
             ann = str(field.annotation)
-            numeric = any(t in ann for t in ("float", "int", "Vec3", "tuple"))
+            numeric = any(t in ann for t in ("float", "int", "Vec3", "tuple")) and "str" not in ann
             items = value if isinstance(value, list | tuple) else [value]
             for v in items:
                 if isinstance(v, bool) and "bool" not in ann:
@@ -153,6 +160,18 @@ class SimConfig(BaseModel):
         err = names.rule_error(info.field_name, v)
         if err:
             raise ValueError(err)
+        return v
+
+    @field_validator("laws")
+    @classmethod
+    def _known_laws(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        for name in v:
+            if name not in LAWS:
+                close = difflib.get_close_matches(name, list(LAWS), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise ValueError(f"unknown adaptive law {name!r}{hint}; known: {', '.join(LAWS)}")
+        if len(set(v)) != len(v):
+            raise ValueError(f"a law is named twice in {list(v)}")
         return v
 
     @field_validator("save_every")
@@ -203,6 +222,17 @@ class SimConfig(BaseModel):
         return all(ki >= kp * kp / 4.0 for kp, ki in zip(self.kp, self.ki, strict=True))
 
     @property
+    def law_names(self) -> tuple[str, ...]:
+        """The adaptive laws the loop runs, by registry name: ``laws`` when not empty, else the
+        earlier keys (``direct = true`` is ``"direct"``, ``indirect = "rls"`` is ``"rls"``,
+        ``indirect = "lyapunov"`` is ``"lyapunov"``; the direct law first)."""
+        if self.laws:
+            return tuple(self.laws)
+        return (("direct",) if self.direct else ()) + (
+            (self.indirect,) if self.indirect != "none" else ()
+        )
+
+    @property
     def basis(self) -> str:
         if self.indirect_basis != "auto":
             return self.indirect_basis
@@ -222,7 +252,7 @@ class SimConfig(BaseModel):
 
 def _parse_value(text: str) -> Any:
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        return loads_toml(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text  # a bare word: a string
 
@@ -311,7 +341,7 @@ def load_config(
     if path is not None:
         path = find_config(path)
         try:
-            data = tomllib.loads(path.read_text())
+            data = loads_toml(read_text(path, "config", ConfigError))
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{path}: not valid TOML: {exc}") from None
         for key, val in data.items():

@@ -2,8 +2,8 @@
 the direct adaptive signal (10), the revised model (11)-(13) and the dynamic inversion (3).
 
 ``output`` is algebraic (the controller's command at one evaluation); the controller's own
-states (reference model, integrator) have their derivatives in ``Output``. The adaptive laws
-that move the weights are in ``_laws.py``.
+states (reference model, integrator) have their derivatives in ``Output``. The adaptive laws'
+contributions (their direct increments and model revisions) come through ``_laws.py``.
 """
 
 from __future__ import annotations
@@ -14,8 +14,9 @@ import jax.numpy as jnp
 from jax import Array
 
 from .. import control
-from ..control import _direct as direct
+from ..laws import Bases
 from ..plant.base import Measurement
+from . import _laws as laws
 from ._params import Command, Params
 from ._structure import Structure
 
@@ -69,9 +70,7 @@ class Output(NamedTuple):
     omega_e: Array  # (3,) omega_m - omega
     ePb: Array  # (3,) e^T P b
     d_omega_m: Array  # (3,) reference model derivative
-    beta_d: Array  # (46,) sigma-pi basis (scaled)
-    basis_values: tuple  # indirect basis terms
-    x_scale: Array
+    bases: Bases  # beta_d (46,) (scaled), the indirect basis terms, x_scale
     nominal: tuple  # (A1*, A2*, B*) the inversion starts from
     u_d: Array  # (3,) direct adaptive signal
     u_cmd: Array  # (3,) surface command
@@ -86,8 +85,7 @@ def output(
     command: Array,
     omega_m: Array,
     integral: Array,
-    W: Array,
-    Phi: Array,
+    law_states: tuple,
     surfaces: Array,
     damage_on: Array,
     plant,
@@ -117,15 +115,17 @@ def output(
     else:
         nominal = (model.A1s, model.A2s, model.Bs)
     A1h, A2h, Bh = nominal
-    if structure.indirect != "none":
-        dA1, dA2, dB = control.revised_model_increments(Phi, basis_values, x_scale)
+    bases = Bases(beta_d, basis_values, x_scale)
+    revision = laws.model_revision(structure, law_states, bases)
+    if revision is not None:
+        dA1, dA2, dB = revision
         A1h, A2h, Bh = A1h + dA1, A2h + dA2, Bh + dB
-    u_d = direct.output(direct.DirectState(W), beta_d) if structure.direct else jnp.zeros(3)
+    u_d = laws.direct_signal(structure, law_states, bases)
     omega_dot_d = d_omega_m + u_e - u_d
     u_cmd = control.dynamic_inversion(
         A1h, A2h, Bh, omega_dot_d, omega, meas.x, model.surfaces_trim, c.floor
     )
     return Output(
-        omega_e=omega_e, ePb=ePb, d_omega_m=d_omega_m, beta_d=beta_d,
-        basis_values=basis_values, x_scale=x_scale, nominal=nominal, u_d=u_d, u_cmd=u_cmd,
+        omega_e=omega_e, ePb=ePb, d_omega_m=d_omega_m, bases=bases, nominal=nominal, u_d=u_d,
+        u_cmd=u_cmd,
     )  # fmt: skip

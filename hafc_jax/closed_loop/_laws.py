@@ -1,88 +1,76 @@
-"""The adaptive laws as one part of the loop: the weights' derivatives at one evaluation.
+"""The adaptive laws as one part of the loop: a tuple of law objects and their states.
 
-Direct law (15) on W_d; Lyapunov indirect law (17)-(18) or RLS (22)-(24) on Phi (and R); the
-rate-derivative filter that RLS may use as its angular-acceleration estimate. The laws use the
-actual surfaces, so there is no algebraic loop with the controller's output.
+Everything here goes through the law protocol (``hafc_jax/laws/_base.py``): the states at
+t = 0, their derivatives, the laws' contributions to the direct signal and to the inversion
+model, the weights the metrics report per slot, and what the divergence check bounds. Nothing
+asks for a law's name. The laws use the actual surfaces, so there is no algebraic loop with the
+controller's output.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import functools
 
 import jax.numpy as jnp
 from jax import Array
 
 from .. import control
-from ..control import _direct as direct
-from ..control import _indirect_lyapunov as ilyap
-from ..control import _rls as rls
-from ._controller import Output
+from ..laws import Bases, LawSignals
 from ._params import Params
 from ._structure import Structure
 
 
-class LawDerivatives(NamedTuple):
-    W: Array
-    Phi: Array
-    R: Array
-    accel_z: Array
-
-
-def init_weights(structure: Structure, params: Params) -> tuple[Array, Array, Array]:
-    """(W_d, Phi, R) at t = 0: zero weights, R(0) = r I for RLS (else an empty (0, 0))."""
+def init_states(structure: Structure, params: Params) -> tuple:
+    """Every law's state at t = 0, in the order of ``structure.laws``."""
     n_theta = structure.n_theta
-    R = (
-        rls.init(rls.RLSParams(r=params.learning.r), n_theta).R
-        if structure.indirect == "rls"
-        else jnp.zeros((0, 0))
+    return tuple(law.init(params.learning, control.N_SIGMA_PI, n_theta) for law in structure.laws)
+
+
+def derivatives(structure: Structure, params: Params, states: tuple, sig: LawSignals) -> tuple:
+    """d/dt of every law's state."""
+    return tuple(
+        law.derivative(params, st, sig) for law, st in zip(structure.laws, states, strict=True)
     )
-    return direct.init(control.N_SIGMA_PI).W, jnp.zeros((n_theta, 3)), R
 
 
-def derivatives(
-    structure: Structure,
-    params: Params,
-    out: Output,
-    Theta: Array,
-    W: Array,
-    Phi: Array,
-    R: Array,
-    accel_z: Array,
-    omega: Array,
-    x: Array,
-    surf_dev: Array,
-    omega_dot_true: Array,
-) -> LawDerivatives:
-    """d/dt of the weights, the RLS covariance and the derivative-filter state."""
-    lr = params.learning
-    if structure.direct:
-        dW = direct.derivative(
-            direct.DirectParams(lr.gamma, lr.mu), direct.DirectState(W), out.beta_d, out.ePb
-        ).W
-    else:
-        dW = jnp.zeros_like(W)
-    dR = jnp.zeros_like(R)
-    d_accel_z = jnp.zeros(3)
-    tau_f = params.actuation.accel_filter_tau_s
-    if structure.indirect == "lyapunov":
-        dPhi = ilyap.derivative(
-            ilyap.LyapunovIndirectParams(lr.lam, lr.eta, lr.r),
-            ilyap.LyapunovIndirectState(Phi),
-            Theta,
-            out.ePb,
-        ).Phi
-    elif structure.indirect == "rls":
-        if structure.accel_estimate == "ideal":
-            omega_dot_hat = omega_dot_true
-        else:
-            omega_dot_hat, d_accel_z = control.acceleration.filter_estimate(tau_f, accel_z, omega)
-        # eps_hat (24) against the nominal model (not the revised one)
-        A1s, A2s, Bs = out.nominal
-        eps_hat = rls.modelling_error(omega_dot_hat, A1s, A2s, Bs, omega, x, surf_dev)
-        d = rls.derivative(rls.RLSState(Phi, R), Theta, eps_hat)
-        dPhi, dR = d.Phi, 0.5 * (d.R + d.R.T)
-    else:
-        dPhi = jnp.zeros_like(Phi)
-    if structure.accel_estimate == "filter" and structure.indirect != "rls":
-        _, d_accel_z = control.acceleration.filter_estimate(tau_f, accel_z, omega)
-    return LawDerivatives(W=dW, Phi=dPhi, R=dR, accel_z=d_accel_z)
+def _add(a, b):
+    if isinstance(a, tuple):  # a model revision (dA1, dA2, dB)
+        return tuple(x + y for x, y in zip(a, b, strict=True))
+    return a + b
+
+
+def _total(parts: list):
+    """The sum of the laws' contributions (the first one itself when there is one: a single
+    law's numbers are its own bytes), or None when no law contributes."""
+    return functools.reduce(_add, parts) if parts else None
+
+
+def direct_signal(structure: Structure, states: tuple, bases: Bases) -> Array:
+    """u_d (3,): the sum of the laws' direct increments (zero when none has one)."""
+    parts = [law.control(st, bases) for law, st in zip(structure.laws, states, strict=True)]
+    total = _total([p for p in parts if p is not None])
+    return jnp.zeros(3) if total is None else total
+
+
+def model_revision(structure: Structure, states: tuple, bases: Bases):
+    """(dA1, dA2, dB) summed over the laws that revise the inversion model, or None."""
+    parts = [law.revision(st, bases) for law, st in zip(structure.laws, states, strict=True)]
+    return _total([p for p in parts if p is not None])
+
+
+def slot_weights(structure: Structure, states: tuple, slot: str) -> Array:
+    """The weights reported in ``slot`` ("direct": (46, 3), "model": (n_theta, 3)): the sum over
+    the laws of that slot, zeros when there is none."""
+    parts = [
+        law.weights(st) for law, st in zip(structure.laws, states, strict=True) if law.slot == slot
+    ]
+    total = _total(parts)
+    if total is not None:
+        return total
+    rows = control.N_SIGMA_PI if slot == "direct" else structure.n_theta
+    return jnp.zeros((rows, 3))
+
+
+def bounded(structure: Structure, states: tuple) -> list[Array]:
+    """Every array the divergence check bounds by ``bound_weight`` (its Frobenius norm)."""
+    return [a for law, st in zip(structure.laws, states, strict=True) for a in law.bounded(st)]

@@ -16,6 +16,7 @@ from jax import Array
 
 from .. import control
 from ..aircraft.actuators import ActuatorParams, actuator_rate, saturated
+from ..laws import LawSignals
 from . import _controller as controller
 from . import _laws as laws
 from ._delay import delayed_command
@@ -39,9 +40,7 @@ class LoopState(NamedTuple):
     surfaces: Array  # (3,) actual surface positions (actuator states), rad
     omega_m: Array  # (3,) reference model
     integral: Array  # (3,) int omega_e
-    W: Array  # (46, 3) direct weights
-    Phi: Array  # (n_theta, 3) indirect weights
-    R: Array  # (n_theta, n_theta) RLS covariance, or (0, 0)
+    laws: tuple  # every adaptive law's state, in the order of Structure.laws
     accel_z: Array  # (3,) derivative filter state
     hp: Array  # (2,) high-pass filter states [q error, elevator]
     quad: Quadratures
@@ -71,7 +70,7 @@ class Signals(NamedTuple):
     applied: Array
     saturated: Array
     ePb: Array
-    u_d: Array  # (3,) direct adaptive signal W_d^T beta_d (zero with the direct law off)
+    u_d: Array  # (3,) direct adaptive signal (the laws' increments; zero when none has one)
 
     @classmethod
     def zeros(cls) -> Signals:
@@ -83,13 +82,14 @@ class Signals(NamedTuple):
 
 
 def initial_state(structure: Structure, plant, params: Params) -> LoopState:
-    """The loop at t = 0: the plant at its trim, every controller state at zero, R(0) = r I."""
+    """The loop at t = 0: the plant at its trim, every controller state at zero, the laws'
+    states their own ``init`` (zero weights, R(0) = r I)."""
     zero3 = jnp.zeros(3)
     s0 = jnp.zeros(())
-    W, Phi, R = laws.init_weights(structure, params)
     return LoopState(
         plant=plant.init(params.plant), surfaces=params.model.surfaces_trim, omega_m=zero3,
-        integral=zero3, W=W, Phi=Phi, R=R, accel_z=zero3, hp=jnp.zeros(2),
+        integral=zero3, laws=laws.init_states(structure, params), accel_z=zero3,
+        hp=jnp.zeros(2),
         quad=Quadratures(zero3, s0, s0, s0, s0, s0),
     )  # fmt: skip
 
@@ -129,8 +129,8 @@ def vector_field(
         else controller.pilot_command(structure, params.command, params.gains.ref_a, t)
     )
     out = controller.output(
-        structure, params, c, meas, omega, command, z.omega_m, z.integral, z.W, z.Phi,
-        z.surfaces, ctx.damage_on, plant,
+        structure, params, c, meas, omega, command, z.omega_m, z.integral, z.laws, z.surfaces,
+        ctx.damage_on, plant,
     )  # fmt: skip
 
     # transport delay and actuators (first_stage is traced: the RK4 stages run as a scan)
@@ -154,13 +154,22 @@ def vector_field(
     d_plant = plant.derivative(params.plant, z.plant, applied, ctx.damage_on)
     d_integral = control.integrator_derivative(out.omega_e, sat)
 
-    # adaptive laws
+    # adaptive laws (the angular-acceleration estimate: the plant's own, or the derivative
+    # filter of the measured rates, whose state runs whether a law reads it or not)
     surf_dev = applied - params.model.surfaces_trim
-    Theta = control.indirect_regressor(out.basis_values, out.x_scale, omega, meas.x, surf_dev)
-    d_law = laws.derivatives(
-        structure, params, out, Theta, z.W, z.Phi, z.R, z.accel_z, omega, meas.x, surf_dev,
-        plant.rates(d_plant),
+    bases = out.bases
+    Theta = control.indirect_regressor(bases.basis_values, bases.x_scale, omega, meas.x, surf_dev)
+    if structure.accel_estimate == "ideal":
+        omega_dot_hat, d_accel_z = plant.rates(d_plant), jnp.zeros(3)
+    else:
+        omega_dot_hat, d_accel_z = control.acceleration.filter_estimate(
+            params.actuation.accel_filter_tau_s, z.accel_z, omega
+        )
+    sig_laws = LawSignals(
+        bases=bases, ePb=out.ePb, Theta=Theta, omega=omega, x=meas.x, surf_dev=surf_dev,
+        omega_dot_hat=omega_dot_hat, nominal=out.nominal,
     )  # fmt: skip
+    d_laws = laws.derivatives(structure, params, z.laws, sig_laws)
 
     # metric filters and quadratures (high-pass of the q error and of the elevator)
     elev_dev = applied[1] - params.model.surfaces_trim[1]
@@ -170,12 +179,12 @@ def vector_field(
     w = ctx.in_window
     d_quad = Quadratures(
         ise=out.omega_e**2, hf_q=y_q**2, energy_e=elev_dev**2, hf_e=y_e**2,
-        pe_beta=w * jnp.sum(out.beta_d**2), pe_theta=w * jnp.sum(Theta**2),
+        pe_beta=w * jnp.sum(bases.beta_d**2), pe_theta=w * jnp.sum(Theta**2),
     )  # fmt: skip
 
     dz = LoopState(
-        plant=d_plant, surfaces=d_surf, omega_m=out.d_omega_m, integral=d_integral, W=d_law.W,
-        Phi=d_law.Phi, R=d_law.R, accel_z=d_law.accel_z, hp=d_hp, quad=d_quad,
+        plant=d_plant, surfaces=d_surf, omega_m=out.d_omega_m, integral=d_integral, laws=d_laws,
+        accel_z=d_accel_z, hp=d_hp, quad=d_quad,
     )  # fmt: skip
     sig = Signals(
         omega=meas.omega, omega_m=z.omega_m, x=meas.x, omega_e=out.omega_e, command=command,

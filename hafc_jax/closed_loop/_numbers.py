@@ -2,10 +2,12 @@
 
 For each distinct condition (EAS, altitude, damage case) of a batch the GTM is trimmed twice
 (nominal, and with the run's damage) and linearised about each trim. Conditions are memoised per
-process; a single new condition comes from the on-disk trim cache (``hafc_jax.cache``, keyed by
-the model data, the condition and the code version), several new ones are solved together in
-one compiled call each of ``aircraft.trim_batch`` and ``linearize_batch`` (padded to a power of
-two, so few batch sizes compile). A trim that does not converge is a per-run status
+process; each new condition comes from the on-disk trim cache (``hafc_jax.cache``, keyed by
+the model data, the condition and the code version) or is solved by the one-condition ``trim``
+and ``linearize`` (~10 ms each once compiled). Always one condition at a time: a batched solve
+rounds differently from a single one, and a condition's numbers (and so every run's) must not
+depend on which other conditions a batch happened to hold (docs/hdf5.md, reproducibility). A
+trim that does not converge is a per-run status
 (``converged`` False: the run gets ``STATUS_TRIM_FAILED``), never an exception inside a batch.
 
 ``plant_and_model`` turns a condition's numbers and the run's parameters into the plant's
@@ -106,19 +108,6 @@ def _one_condition(e: float, a: float, k: int) -> ConditionNumbers:
     return _condition(tr0, trd, lin0, lind, _density(a))
 
 
-def _many_conditions(e, a, k) -> ConditionNumbers:
-    """Conditions (N,) in one compiled call each for the trims and the linearisations."""
-    from ..aircraft import linearize_batch, load_gtm, trim_batch
-
-    gtm = load_gtm()
-    e, a = jnp.asarray(e, jnp.float64), jnp.asarray(a, jnp.float64)
-    tr0 = trim_batch(gtm, e, a, jnp.zeros(e.shape, jnp.int32))
-    trd = trim_batch(gtm, e, a, jnp.asarray(k, jnp.int32))
-    lin0, lind = linearize_batch(gtm, tr0), linearize_batch(gtm, trd)
-    out = _condition(tr0, trd, lin0, lind, _density(a))
-    return jax.tree_util.tree_map(np.asarray, out)
-
-
 def _synthetic() -> ConditionNumbers:
     from ..aircraft import GTMState
 
@@ -140,14 +129,9 @@ def _key(kind: str, e: float, a: float, k: int) -> tuple:
     return (kind, float(e), float(a), int(k))
 
 
-def _bucket(n: int) -> int:
-    """Pad a batch of new conditions to a power of two >= 8 (few compiled sizes)."""
-    return max(8, 1 << (n - 1).bit_length())
-
-
 def condition_numbers(structure: Structure, eas_kt, altitude_ft, damage_case) -> ConditionNumbers:
     """Numbers for each row of ``eas_kt, altitude_ft, damage_case`` (arrays (N,), concrete);
-    every leaf with a leading axis N. New conditions are solved in one compiled call."""
+    every leaf with a leading axis N. New conditions are solved one at a time (see above)."""
     e = np.atleast_1d(np.asarray(eas_kt, np.float64))
     a = np.atleast_1d(np.asarray(altitude_ft, np.float64))
     k = np.atleast_1d(np.asarray(damage_case, np.int64))
@@ -166,15 +150,9 @@ def _solve(missing: list[tuple], synthetic: bool) -> None:
     if synthetic:
         for key in missing:
             _CACHE[key] = jax.tree_util.tree_map(np.asarray, _synthetic())
-    elif len(missing) == 1:
-        _CACHE[missing[0]] = jax.tree_util.tree_map(np.asarray, _one_condition(*missing[0][1:]))
     else:
-        n = _bucket(len(missing))
-        pad = missing + [missing[-1]] * (n - len(missing))
-        cols = list(zip(*(m[1:] for m in pad), strict=True))
-        out = _many_conditions(*(np.asarray(c) for c in cols))
-        for i, key in enumerate(missing):
-            _CACHE[key] = jax.tree_util.tree_map(lambda x, i=i: x[i], out)
+        for key in missing:
+            _CACHE[key] = jax.tree_util.tree_map(np.asarray, _one_condition(*key[1:]))
 
 
 def _where(c, a, b):

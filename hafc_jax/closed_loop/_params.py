@@ -33,12 +33,14 @@ RunParams.__doc__ = (
 LearningParams = RunParams  # the name before the core split (issue 7); same fields and more
 
 
-class Learning(NamedTuple):
-    gamma: Array  # Eq. (15)
-    mu: Array  # e-modification, Eq. (15)
-    lam: Array  # Eq. (17)
-    eta: Array  # Eq. (17)
-    r: Array  # Eq. (18) normalisation / Eq. (23) R(0) = r I
+Learning = NamedTuple(  # noqa: UP014 - the fields come from the one list in parameters.py
+    "Learning", [(f.name, Array) for f in names.RUN_FIELDS if f.group == "learning"]
+)
+Learning.__doc__ = (
+    "The learning parameters of every law: gamma, mu (Eq. (15)), lam, eta (Eq. (17)), r"
+    " (Eq. (18) normalisation / Eq. (23) R(0) = r I), then those the laws beyond the paper"
+    " declare (hafc_jax/laws); each law reads its own (``Law.reads``)."
+)
 
 
 class Gains(NamedTuple):
@@ -132,7 +134,7 @@ def to_params(run: RunParams, vectors: VectorLeaves, plant: Any, model: Any) -> 
         return jnp.stack([getattr(r, k) for k in names.AXIS_GROUPS[stem]])
 
     return Params(
-        learning=Learning(r.gamma, r.mu, r.lam, r.eta, r.r),
+        learning=Learning(*(getattr(r, f) for f in Learning._fields)),
         gains=Gains(axes("kp"), axes("ki"), axes("ref_a"), r.direct_basis_gain, r.inversion_floor),
         command=Command(
             r.doublet_amplitude,

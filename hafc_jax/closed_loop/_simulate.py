@@ -17,13 +17,14 @@ import jax.numpy as jnp
 from jax import Array
 
 from .. import control
-from ..control._direct import safe_norm
+from ..control._direct import fixed_order_sum, safe_norm
 from ..plant.gtm import GTMPlant
 from ..plant.linear import LinearPlant
 from . import _controller as controller
+from . import _laws as laws
 from ._config import ConfigError, SimConfig
 from ._delay import push
-from ._devices import batch_devices, row_chunked, run_blocks, shard_batch
+from ._devices import batch_devices, run_chunked
 from ._loop import LoopState, Signals, StepContext, damage_level, initial_state, vector_field
 from ._metrics import (
     STATUS_DIVERGED,
@@ -59,26 +60,31 @@ def _all_finite(tree) -> Array:
     return jnp.all(jnp.stack(leaves))
 
 
-def _within_bounds(params: Params, z: LoopState, x: Array, omega: Array) -> Array:
+def _weight_norms(s: Structure, z: LoopState) -> list[Array]:
+    """The Frobenius norms of what the laws bound (``Law.bounded``), in law order."""
+    return [safe_norm(a) for a in laws.bounded(s, z.laws)]
+
+
+def _within_bounds(s: Structure, params: Params, z: LoopState, x: Array, omega: Array) -> Array:
     b = params.bounds
     V0 = params.model.scales.speed_trim
     ok = jnp.all(jnp.abs(omega) <= b.rate)
     ok &= jnp.all(jnp.abs(x[1:]) <= b.angle)
     ok &= jnp.abs(x[0]) <= b.speed_fraction * V0
-    ok &= safe_norm(z.W) <= b.weight
-    ok &= safe_norm(z.Phi) <= b.weight
+    for norm in _weight_norms(s, z):
+        ok &= norm <= b.weight
     return ok
 
 
-def bound_usage(params: Params, z: LoopState, x: Array, omega: Array) -> Array:
+def bound_usage(s: Structure, params: Params, z: LoopState, x: Array, omega: Array) -> Array:
     """The largest fraction of a divergence bound in use (> 1: outside, ``_within_bounds``)."""
     b = params.bounds
     V0 = params.model.scales.speed_trim
     return jnp.max(
         jnp.concatenate([
             jnp.abs(omega) / b.rate, jnp.abs(x[1:]) / b.angle,
-            jnp.stack([jnp.abs(x[0]) / (b.speed_fraction * V0), safe_norm(z.W) / b.weight,
-                       safe_norm(z.Phi) / b.weight]),
+            jnp.stack([jnp.abs(x[0]) / (b.speed_fraction * V0),
+                       *(norm / b.weight for norm in _weight_norms(s, z))]),
         ])
     )  # fmt: skip
 
@@ -90,7 +96,7 @@ def _indirect_error(s: Structure, plant, params: Params, Phi: Array) -> Array:
         return jnp.asarray(jnp.nan)
     level = damage_level(plant, params, jnp.asarray(s.n_steps * s.dt))
     truth, valid = plant.indirect_truth(params.plant, params.model, level)
-    err = jnp.sqrt(jnp.sum((Phi.T - truth) ** 2))
+    err = jnp.sqrt(fixed_order_sum((Phi.T - truth) ** 2))
     tn = safe_norm(truth)
     rel = jnp.where(tn > 0, err / jnp.where(tn > 0, tn, 1.0), err)
     return jnp.where(valid, rel, jnp.nan)
@@ -140,9 +146,8 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
         incr, k1, s1 = rk4_increment(f, z, t, dt, Signals.zeros(), jnp.zeros(3))
         if s.controller == "sampled":  # its states take one forward-Euler step per sample
             incr = incr._replace(
-                omega_m=k1.omega_m, integral=k1.integral, W=k1.W, Phi=k1.Phi, R=k1.R,
-                accel_z=k1.accel_z,
-            )  # fmt: skip
+                omega_m=k1.omega_m, integral=k1.integral, laws=k1.laws, accel_z=k1.accel_z
+            )
         z_new = axpy(z, dt, incr)
         if s.actuator == "ideal":  # positions for beta_d's C3: the last applied command
             z_new = z_new._replace(surfaces=s1.applied)
@@ -150,20 +155,21 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
 
         meas = plant.sense(params.plant, z_new.plant)
         finite = _all_finite(z_new) & _all_finite(buf_new)
-        inside = _within_bounds(params, z_new, meas.x, meas.omega)
+        inside = _within_bounds(s, params, z_new, meas.x, meas.omega)
         code = jnp.where(finite, jnp.where(inside, 0, STATUS_DIVERGED), STATUS_NONFINITE)
         was_ok = status == 0
         now_ok = was_ok & (code == 0)
         z_next = tmap(lambda a, b: jnp.where(now_ok, a, b), z_new, z)
         buf_next = jnp.where(now_ok, buf_new, buf)
         status_next = jnp.where(was_ok, code, status).astype(jnp.int32)
-        usage = bound_usage(params, z, s1.x, s1.omega)
-        acc_next = observe(acc, z.W, z.Phi, s1, was_ok, now_ok, in_window, t + dt, usage, dt)
+        usage = bound_usage(s, params, z, s1.x, s1.omega)
+        W, Phi = laws.slot_weights(s, z.laws, "direct"), laws.slot_weights(s, z.laws, "model")
+        acc_next = observe(acc, W, Phi, s1, was_ok, now_ok, in_window, t + dt, usage, dt)
         out = History(
             t=t, omega=s1.omega, omega_ref=s1.omega_m, x=s1.x, surfaces=s1.applied,
             command=s1.command,
-            weights_direct_selected=jnp.stack([z.W[wd_i[0]], z.W[wd_i[1]]]),
-            weights_indirect_selected=jnp.stack([z.Phi[ph_i[0]], z.Phi[ph_i[1]]]),
+            weights_direct_selected=jnp.stack([W[wd_i[0]], W[wd_i[1]]]),
+            weights_indirect_selected=jnp.stack([Phi[ph_i[0]], Phi[ph_i[1]]]),
             u_direct=s1.u_d,
         )  # fmt: skip
         return (z_next, buf_next, status_next, acc_next), out
@@ -186,10 +192,9 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
         carry, rest = jax.lax.scan(step, carry, n_blocks * s.save_every + jnp.arange(n_rest))
         history = tmap(lambda a, b: jnp.concatenate([a, b[:1]]), history, rest)
     z, _, status, acc = carry
-    metrics = finalize(
-        acc, z.quad, z.W, z.Phi, status, dt, _indirect_error(s, plant, params, z.Phi)
-    )
-    return Trajectory(metrics=metrics, history=history, final=FinalWeights(W=z.W, Phi=z.Phi))
+    W, Phi = laws.slot_weights(s, z.laws, "direct"), laws.slot_weights(s, z.laws, "model")
+    metrics = finalize(acc, z.quad, W, Phi, status, dt, _indirect_error(s, plant, params, Phi))
+    return Trajectory(metrics=metrics, history=history, final=FinalWeights(W=W, Phi=Phi))
 
 
 def _run_condition(s: Structure, plant, tables, vectors, rp: RunParams, cn: ConditionNumbers):
@@ -213,9 +218,9 @@ def _compiled(s: Structure):
 
 
 @functools.lru_cache(maxsize=64)
-def _compiled_batch(s: Structure, devices: tuple):
+def _compiled_batch(s: Structure):
     fn = functools.partial(_run_condition, s, plant_of(s))
-    return shard_batch(row_chunked(fn), devices)
+    return jax.jit(jax.vmap(fn, in_axes=(None, None, 0, 0)))
 
 
 @functools.lru_cache(maxsize=64)
@@ -229,14 +234,13 @@ def compiled(config_or_structure):
     return _compiled(_structure_of(config_or_structure))
 
 
-def compiled_batch(config_or_structure, devices=None):
-    """The jitted batched run: run_params and numbers with a leading batch axis, split over
-    ``devices`` (default ``batch_devices()``: every local device; ``_devices.py``). With more
-    than one device the batch must be a multiple of their number. ``simulate_batch`` calls it
-    once per group of blocks (``_devices.run_blocks``), which is what makes its numbers the
-    same on 1 and 2 devices; one call on a whole batch is one block per device."""
-    devices = batch_devices() if devices is None else tuple(devices)
-    return _compiled_batch(_structure_of(config_or_structure), devices)
+def compiled_batch(config_or_structure):
+    """The jitted program of one chunk: run_params and numbers with a leading batch axis (the
+    tables and vector leaves shared). ``simulate_batch`` calls it on chunks of the sizes in
+    ``_devices.chunk_sizes`` only (``_devices.run_chunked``), which is what makes a row's
+    numbers independent of its batch; calling it on another row count is allowed but gives
+    that count's rounding."""
+    return _compiled_batch(_structure_of(config_or_structure))
 
 
 def _condition(rp: RunParams):
@@ -264,7 +268,7 @@ def check_precision() -> None:
     """Refuse to run in float32 by accident: float64 is the engine's precision."""
     import hafc_jax
 
-    if not jax.config.jax_enable_x64 and not hafc_jax.float32_requested():
+    if hafc_jax.float32_by_accident():
         raise ConfigError(
             "JAX is in float32: call hafc_jax.enable_x64() before simulating (or set"
             " HAFC_JAX_X64=0 to ask for float32, for throughput studies only)"
@@ -281,16 +285,17 @@ def simulate(config: SimConfig, params: RunParams, *, jit: bool = True) -> Traje
     return compiled(s)(tables, vectors, params, cn)
 
 
-def simulate_batch(config: SimConfig, params: RunParams) -> Trajectory:
-    """Run a batch (every leaf of ``params`` with the same leading axis); one compile per size.
-    Each run is simulated in the trim of its own flight condition and damage case. The batch
-    is split over ``batch_devices()`` in equal blocks (``_devices.run_blocks``; padded with
-    copies of its last run, which are dropped): 1 and 2 devices give the same bytes."""
+def simulate_batch(config: SimConfig, params: RunParams, devices=None) -> Trajectory:
+    """Run a batch (every leaf of ``params`` with the same leading axis). Each run is simulated
+    in the trim of its own flight condition and damage case. The batch is computed as chunks
+    of fixed sizes dealt over ``devices`` (default ``batch_devices()``;
+    ``_devices.run_chunked``): a run's numbers are the same bytes whatever the batch, the
+    number of devices or the process it runs in."""
     check_precision()
     s = structure(config)
     tables, vectors, cn = inputs(config, params)
-    devices = batch_devices()
-    return run_blocks(compiled_batch(s, devices), len(devices), (tables, vectors), (params, cn))
+    devices = batch_devices() if devices is None else tuple(devices)
+    return run_chunked(compiled_batch(s), (tables, vectors), (params, cn), devices)
 
 
 def resolve(config: SimConfig, params: RunParams) -> Params:

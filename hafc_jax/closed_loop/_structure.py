@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..control import IndirectBasis, indirect_basis
+from ..laws import law
 from ._config import SimConfig
 
 
@@ -19,8 +20,7 @@ class Structure:
     plant: str  # "linear" | "gtm"
     linear_model: str  # "gtm" (the GTM's own linearisation) | "nasa_synthetic"
     inversion_model: str  # "nominal" | "true" (linear plant only: tests)
-    direct: bool
-    indirect: str  # "none" | "lyapunov" | "rls"
+    laws: tuple  # the adaptive-law objects (hafc_jax/laws), in the config's order
     basis: IndirectBasis
     controller: str  # "continuous" | "sampled"
     actuator: str  # "first_order" | "ideal"
@@ -38,6 +38,10 @@ class Structure:
         return -(-self.n_steps // self.save_every)
 
     @property
+    def law_names(self) -> tuple[str, ...]:
+        return tuple(law.name for law in self.laws)
+
+    @property
     def n_theta(self) -> int:
         return self.basis.size
 
@@ -48,8 +52,7 @@ def structure(config: SimConfig) -> Structure:
         plant=config.plant,
         linear_model=config.linear_model,
         inversion_model=config.inversion_model,
-        direct=config.direct,
-        indirect=config.indirect,
+        laws=tuple(law(name) for name in config.law_names),
         basis=indirect_basis(config.basis),
         controller=config.controller,
         actuator=config.actuator,
@@ -67,7 +70,7 @@ def structure(config: SimConfig) -> Structure:
 # the config keys that decide the structure (docs/design.md lists them; every other key is a
 # number and never recompiles)
 STRUCTURE_KEYS = (
-    "plant", "linear_model", "inversion_model", "direct", "indirect", "indirect_basis",
+    "plant", "linear_model", "inversion_model", "laws", "direct", "indirect", "indirect_basis",
     "controller", "actuator", "accel_estimate", "command", "multisine_freqs_hz" + " (its length)",
     "dt", "duration_s", "save_every", "delay_max_s", "checkpoint",
 )  # fmt: skip

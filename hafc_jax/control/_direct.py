@@ -13,9 +13,27 @@ import jax.numpy as jnp
 from jax import Array
 
 
+def fixed_order_sum(x: Array) -> Array:
+    """The sum of every element of ``x`` in one fixed order: the flattened vector, zero-padded
+    to a power of two, halved by elementwise adds. XLA's own reduction of a vmapped 2-D sum
+    rounds differently for different row counts (closed_loop/_devices.py); elementwise adds
+    give every row the same bytes in any batch."""
+    v = jnp.ravel(x)
+    n = v.shape[0]
+    if n <= 1:
+        return v.sum()
+    size = 1 << (n - 1).bit_length()
+    v = jnp.pad(v, (0, size - n))
+    while v.shape[0] > 1:
+        half = v.shape[0] // 2
+        v = v[:half] + v[half:]
+    return v[0]
+
+
 def safe_norm(x: Array) -> Array:
-    """Frobenius norm with a finite gradient at 0 (the e-modification starts at e = 0)."""
-    n2 = jnp.sum(x**2)
+    """Frobenius norm with a finite gradient at 0 (the e-modification starts at e = 0); its sum
+    in a fixed order (``fixed_order_sum``)."""
+    n2 = fixed_order_sum(x**2)
     pos = n2 > 0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, n2, 1.0)), 0.0)
 

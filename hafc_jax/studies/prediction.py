@@ -16,7 +16,7 @@
 
 ``python -m hafc_jax.studies.prediction [--quick]`` writes docs/figures/analysis_prediction.png
 and docs/figures/analysis_prediction.json. Actuators are ideal and limits wide, as the analysis
-assumes (no actuator lag, no saturation). ``--gains gtm`` repeats it with the GTM study's
+assumes (no actuator lag, no saturation). ``--gains study`` repeats it with the GTM study's
 k_p = 12, k_i = 36 (analysis_prediction_k12.{png,json}).
 
 ``--plant gtm`` runs (b), and (a) on ``History.u_direct``, on the nonlinear GTM instead
@@ -403,19 +403,26 @@ def plot(result, path):
     plot_prediction(result, path)
 
 
+# Where the study writes by default (not docs/figures: the committed figures are rewritten
+# only when asked, `--out docs/figures`), and the linear plant's gain sets.
+DEFAULT_OUT = "out/study"
+GAIN_CHOICES = ("soft", "study", "gtm")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer Gammas and iterations")
-    ap.add_argument("--out", default="docs/figures", help="output folder")
+    ap.add_argument("--out", default=DEFAULT_OUT, help=f"output folder ({DEFAULT_OUT})")
     ap.add_argument(
         "--plant", choices=("linear", "gtm"), default="linear",
         help="gtm: item 6(b) on the nonlinear GTM (analysis_prediction_gtm.*)",
     )  # fmt: skip
     ap.add_argument("--iterations", type=int, default=None, help="bisection iterations (gtm)")
     ap.add_argument(
-        "--gains", choices=("study", "gtm"), default="study",
-        help="gtm: the linear study with the GTM study's k_p = 12, k_i = 36 "
-        "(analysis_prediction_k12.*) instead of k_p = k_i = 3",
+        "--gains", choices=GAIN_CHOICES, default="soft",
+        help="linear plant: soft, k_p = k_i = 3 (the reference run, analysis_prediction.*), or "
+        "study, the GTM study's k_p = 12, k_i = 36 (analysis_prediction_k12.*; gtm: its older "
+        "name)",
     )  # fmt: skip
     args = ap.parse_args(argv)
     if args.plant == "gtm":
@@ -425,7 +432,7 @@ def main(argv=None):
     else:
         fg, dg, it = np.logspace(2, 5, 7), np.logspace(2, 4, 5), 7
     over, stem = {}, "analysis_prediction"
-    if args.gains == "gtm":
+    if args.gains in ("study", "gtm"):
         over, stem = dict(kp=(12.0, 12.0, 12.0), ki=(36.0, 36.0, 36.0)), "analysis_prediction_k12"
     res = run_study(fg, dg, it, **over)
     out = Path(args.out)

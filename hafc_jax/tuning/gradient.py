@@ -26,7 +26,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import parameters as pnames
-from ..closed_loop import ConfigError, SimConfig, default_params, inputs, structure
+from ..closed_loop import (
+    ConfigError,
+    SimConfig,
+    batch_devices,
+    default_params,
+    inputs,
+    run_chunked,
+    structure,
+)
 from ..closed_loop._simulate import _run_condition, check_precision, plant_of
 from ..closed_loop._structure import Structure
 from .objective import MARGIN_QUANTITIES, QUANTITIES, Objective, law_of
@@ -102,13 +110,14 @@ def gradient_function(
     batched: bool = False,
 ):
     """The jitted ``(x, run, tables, vectors, cn) -> (values, jacobian, metrics)`` (see module
-    docstring); ``batched``: ``x``, ``run`` and ``cn`` carry a leading batch axis."""
+    docstring); ``batched``: ``x``, ``run`` and ``cn`` carry a leading batch axis, computed in
+    fixed-size chunks (``ChunkedGradient``)."""
     for q in quantities:
         if q not in QUANTITIES:
             raise ConfigError(f"unknown quantity {q!r}; expected one of {tuple(QUANTITIES)}")
     law = law_of(s)
     if law is None and any(q in MARGIN_QUANTITIES for q in quantities):
-        raise ConfigError(f"no predicted margin for direct={s.direct}, indirect={s.indirect!r}")
+        raise ConfigError(f"no predicted margin for the laws {list(s.law_names)}")
     for n in names:
         _fields(n)
     mode = choose_mode(len(names), len(quantities), mode)
@@ -121,9 +130,38 @@ def gradient_function(
         j, (vals, metrics) = jac(f, has_aux=True)(x, run, tables, vectors, cn)
         return vals, j, metrics
 
-    if batched:
-        one = jax.vmap(one, in_axes=(0, 0, None, None, 0))
-    return jax.jit(one)
+    if not batched:
+        return jax.jit(one)
+
+    def rows(tables, vectors, x, run, cn):  # run_chunked's order: shared, then batched
+        return one(x, run, tables, vectors, cn)
+
+    return ChunkedGradient(jax.jit(jax.vmap(rows, in_axes=(None, None, 0, 0, 0))))
+
+
+# The batched gradient's one chunk size. Unlike the forward run's chunks (closed_loop._devices:
+# 8 and 64 rows give the same numbers), the tangent program rounds differently for different
+# row counts (measured: GTM direct law, forward mode, 8 vs 16 rows differ in J, dJ and the
+# metrics of 6 of 64 rows), so it has a single size; within a chunk a row's position does not
+# matter. On an accelerator wider (not measured here: no GPU has been lent).
+GRADIENT_CHUNK_CPU = 8
+GRADIENT_CHUNK_ACCELERATOR = 512
+
+
+@dataclasses.dataclass(frozen=True)
+class ChunkedGradient:
+    """A batched gradient function: ``(x, run, tables, vectors, cn) -> (values, jacobian,
+    metrics)`` computed as the closed loop's batches are (``closed_loop.run_chunked``: one fixed
+    chunk size, chunks dealt over the devices), so a point's numbers do not depend on its
+    batch. ``program`` is the jitted chunk, ``(tables, vectors, x, run, cn)``."""
+
+    program: Any
+
+    def __call__(self, x, run, tables, vectors, cn, devices=None):
+        devices = batch_devices() if devices is None else tuple(devices)
+        cpu = jax.default_backend() == "cpu"
+        size = GRADIENT_CHUNK_CPU if cpu else GRADIENT_CHUNK_ACCELERATOR
+        return run_chunked(self.program, (tables, vectors), (x, run, cn), devices, (size,))
 
 
 def evaluate(

@@ -28,13 +28,16 @@ from dataclasses import dataclass
 
 import jax.numpy as jnp
 
-from ..analysis.excitation import analysis_law, learning_inputs, pe_levels
+from .. import parameters as names
+from ..analysis.coupling import case_of, coupling_of
+from ..analysis.excitation import learning_inputs, pe_levels
 from ..analysis.loops import loop_plant_input
 from ..analysis.margins import margins_traced
-from ..analysis.transition import law_coupling
 from ..closed_loop._metrics import STATUS_DIVERGED, STATUS_NONFINITE
 
 AXIS_Q = 1
+# every law's learning parameters (RunParams fields of the "learning" group)
+LEARNING_FIELDS = tuple(f.name for f in names.RUN_FIELDS if f.group == "learning")
 
 
 @dataclass(frozen=True)
@@ -79,13 +82,10 @@ def predicted_margins(metrics, run, law: str, axis: int = AXIS_Q):
     learning rates of ``run`` (RunParams) and the PE levels the run measured; traceable (one
     run: scalar leaves)."""
     pe = pe_levels(metrics.pe_alpha0, metrics.pe_alpha1, metrics.pe_gamma)
-    li = learning_inputs({k: getattr(run, k) for k in ("gamma", "mu", "lam", "r")}, law)
-    g, c = law_coupling(
-        law, gamma=li["gamma"], mu=li["mu"], lam=li["lam"], r=li["r"], alpha0=pe["alpha0"],
-        alpha1=pe["alpha1"], gamma_pe=pe["gamma_pe"],
-    )  # fmt: skip
+    li = learning_inputs({k: getattr(run, k) for k in LEARNING_FIELDS}, law)
     kp = jnp.stack([run.kp_p, run.kp_q, run.kp_r])
     ki = jnp.stack([run.ki_p, run.ki_q, run.ki_r])
+    g, c = coupling_of(law, {**li, **pe, "kp": kp, "ki": ki})
     m = margins_traced(*loop_plant_input(kp, ki, g, c))
     return m.delay_margin_s[0, axis], m.phase_margin_deg[0, axis]
 
@@ -110,8 +110,9 @@ MARGIN_QUANTITIES = ("delay_margin_s", "phase_margin_deg")
 
 
 def law_of(structure) -> str | None:
-    """The analysis law of a structure, or None where the paper has none."""
+    """The analysis law of a structure (``analysis.coupling.case_of``), or None where its laws
+    have no bounded linear analysis."""
     try:
-        return analysis_law(structure.direct, structure.indirect)
+        return case_of(structure.law_names)
     except ValueError:
         return None

@@ -64,13 +64,17 @@
 
 from __future__ import annotations
 
+import difflib
+import math
 import tomllib
+import typing
 from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 
 from .. import parameters as pnames
+from .._textfile import loads_toml, read_text
 from .objective import Objective
 
 CONSTRAINTS = {
@@ -79,6 +83,9 @@ CONSTRAINTS = {
     "min_phase_margin_deg": ("phase_margin_deg", "min"),
     "max_hf_fraction": ("hf_fraction", "max"),
 }
+
+
+_OBJECTIVE_WEIGHTS = ("effort_weight", "hf_weight", "barrier_weight", "divergence_penalty")
 
 
 class TuneSpecError(ValueError):
@@ -153,12 +160,20 @@ class TuneSpec(_Frozen):
 
     def objective(self) -> Objective:
         o = dict(self.tune.objective)
-        if "ise_weights" in o:
-            o["ise_weights"] = tuple(float(w) for w in o["ise_weights"])
         try:
-            return Objective(**o)
-        except TypeError as exc:
+            if "ise_weights" in o:
+                o["ise_weights"] = tuple(float(w) for w in o["ise_weights"])
+            obj = Objective(**o)
+        except (TypeError, ValueError) as exc:
             raise TuneSpecError(f"[tune.objective]: {exc}") from None
+        # a plain dataclass: its numbers are checked here, not when a traced run meets them
+        for k, v in (*((f"ise_weights[{i}]", w) for i, w in enumerate(obj.ise_weights)),
+                     *((k, getattr(obj, k)) for k in _OBJECTIVE_WEIGHTS)):  # fmt: skip
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise TuneSpecError(f"[tune.objective]: {k} must be a finite number, got {v!r}")
+        if len(obj.ise_weights) != 3:
+            raise TuneSpecError("[tune.objective]: ise_weights takes 3 numbers (p, q, r)")
+        return obj
 
     def quantities(self) -> tuple[str, ...]:
         extra = []
@@ -208,11 +223,13 @@ def _check(spec: TuneSpec) -> TuneSpec:
 
 def parse_tune_spec(text: str, base_dir: Path | None = None) -> TuneSpec:
     try:
-        raw = tomllib.loads(text)
+        raw = loads_toml(text)
     except tomllib.TOMLDecodeError as exc:
         raise TuneSpecError(f"not valid TOML: {exc}") from None
     if "tune" not in raw:
         raise TuneSpecError("no [tune] table")
+    if "source_toml" in raw:  # TuneSpec's own record of the text, not a key of the file
+        raise TuneSpecError("unknown key 'source_toml'")
     base = raw.get("base")
     if isinstance(base, str) and base_dir is not None and not Path(base).is_absolute():
         cand = base_dir / base
@@ -221,12 +238,38 @@ def parse_tune_spec(text: str, base_dir: Path | None = None) -> TuneSpec:
     try:
         spec = TuneSpec(**raw, source_toml=text)
     except ValidationError as exc:
-        e = exc.errors()[0]
-        loc = ".".join(str(x) for x in e["loc"])
-        raise TuneSpecError(f"{loc}: {e['msg']}") from None
+        raise TuneSpecError(_format_error(exc)) from None
     return _check(spec)
+
+
+def _format_error(exc: ValidationError) -> str:
+    """One line; an unknown key names the keys of its table and the closest of them."""
+    e = exc.errors()[0]
+    loc = ".".join(str(x) for x in e["loc"])
+    if e["type"] != "extra_forbidden":
+        return f"{loc}: {e['msg']}"
+    known = _keys_at(TuneSpec, e["loc"][:-1])
+    close = difflib.get_close_matches(str(e["loc"][-1]), known, n=1)
+    hint = f" (did you mean '{close[0]}'?)" if close else ""
+    where = f"[{'.'.join(str(x) for x in e['loc'][:-1])}]" if len(e["loc"]) > 1 else "the spec"
+    return f"unknown key '{loc}'{hint}; {where} takes: {', '.join(known)}"
+
+
+def _keys_at(model: type[BaseModel], path) -> list[str]:
+    """The field names of the model at ``path`` below ``model`` (through dict values)."""
+    for part in path:
+        field = model.model_fields.get(str(part))
+        if field is None:
+            return []
+        ann = field.annotation
+        if typing.get_origin(ann) is dict:
+            ann = typing.get_args(ann)[1]
+        if not (isinstance(ann, type) and issubclass(ann, BaseModel)):
+            return []
+        model = ann
+    return [k for k in model.model_fields if k != "source_toml"]
 
 
 def load_tune_spec(path: str | Path) -> TuneSpec:
     path = Path(path)
-    return parse_tune_spec(path.read_text(), base_dir=path.parent.parent)
+    return parse_tune_spec(read_text(path, "tune spec", TuneSpecError), base_dir=path.parent.parent)

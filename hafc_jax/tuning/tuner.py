@@ -277,20 +277,40 @@ def next_limit(rounds: list[tuple[float, bool]], step: float) -> float | None:
     return 0.5 * (lo + hi)
 
 
+def needs_horizon(spec: TuneSpec, final_check: bool = True) -> None:
+    """A one-line ConfigError, before any run, when a check by simulation will be made (``verify``
+    rounds, or the final ``check`` unless ``final_check`` is off) on a horizon too short for it
+    (``check_horizon``)."""
+    if "min_delay_margin_s" not in spec.tune.constraints:
+        return
+    if spec.tune.verify or (final_check and spec.tune.check_iterations):
+        check_horizon(config_of(spec))
+
+
+def check_horizon(cfg):
+    """``cfg`` if its horizon holds the divergence test's two windows (``studies.prediction.
+    diverged``: the doublet's end + 4.5 s), else a one-line ConfigError (``--no-check`` and
+    ``verify = 0`` skip the checks that need it)."""
+    from ..closed_loop import ConfigError
+    from ..studies.prediction import doublet_end
+
+    if cfg.duration_s < doublet_end(cfg) + 4.5:
+        raise ConfigError(
+            f"the check by simulation needs duration_s >= doublet end + 4.5 s "
+            f"({doublet_end(cfg) + 4.5:g} s), got {cfg.duration_s:g} s (--no-check and verify = 0"
+            " skip it)"
+        )
+    return cfg
+
+
 def stable_at_delay(spec: TuneSpec, params: dict[str, float], delay_s: float) -> bool:
     """One forward run of ``params`` with the pure delay ``delay_s`` at the plant input: does
     it stay stable (``studies.prediction.diverged``: ok status, the rate error's oscillation
     not growing)? The simulated side of the delay-margin constraint."""
-    from ..closed_loop import ConfigError
-    from ..studies.prediction import diverged, doublet_end
+    from ..studies.prediction import diverged
 
     over = {"save_every": 1, **{k: float(v) for k, v in params.items()}}
-    cfg = config_of(spec, over)
-    if cfg.duration_s < doublet_end(cfg) + 4.5:  # the divergence test's two windows
-        raise ConfigError(
-            f"the check by simulation needs duration_s >= doublet end + 4.5 s "
-            f"({doublet_end(cfg) + 4.5:g} s), got {cfg.duration_s:g} s"
-        )
+    cfg = check_horizon(config_of(spec, over))
     traj = simulate_batch(cfg, stack_params([default_params(cfg, delay_s=delay_s)]))
     return bool(~diverged(cfg, traj)[0])
 
@@ -393,7 +413,8 @@ def grid_values(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int = 256)
     """Forward runs at ``points`` (name -> (M,)): objective, the spec's quantities by the NumPy
     analysis path, status; in chunks of ``chunk`` runs (the last padded: one compile)."""
     from ..analysis import analyze_batch
-    from ..analysis.excitation import analysis_law, learning_inputs, pe_levels
+    from ..analysis.excitation import config_law, learning_inputs, pe_levels
+    from .objective import LEARNING_FIELDS
 
     cfg = config_of(spec)
     names = list(points)
@@ -401,7 +422,7 @@ def grid_values(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int = 256)
     obj = spec.objective()
     out = {q: np.empty(m) for q in spec.quantities()}
     status = np.empty(m, np.int32)
-    law = analysis_law(cfg.direct, cfg.indirect)
+    law = config_law(cfg) if {"delay_margin_s", "phase_margin_deg"} & set(out) else None
     t0 = time.perf_counter()
     for a in range(0, m, chunk):
         b = min(a + chunk, m)
@@ -417,13 +438,12 @@ def grid_values(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int = 256)
             out["hf_fraction"][a:b] = np.asarray(met.hf_fraction)[sl]
         if "delay_margin_s" in out or "phase_margin_deg" in out:
             pe = pe_levels(met.pe_alpha0, met.pe_alpha1, met.pe_gamma)
-            learn = {
-                k: np.asarray(getattr(stack_params(ps), k)) for k in ("gamma", "mu", "lam", "r")
-            }
+            learn = {k: np.asarray(getattr(batch, k)) for k in LEARNING_FIELDS}
             li = learning_inputs(learn, law)
+            base = {k: li.pop(k) for k in ("gamma", "mu", "lam", "r")}
             an = analyze_batch(
-                np.asarray(cfg.kp)[None], np.asarray(cfg.ki)[None], li["gamma"], li["mu"],
-                li["lam"], li["r"], pe["alpha0"], pe["alpha1"], pe["gamma_pe"], law,
+                np.asarray(cfg.kp)[None], np.asarray(cfg.ki)[None], **base, **pe, law=law,
+                **({} if isinstance(law, str) else li),
             )  # fmt: skip
             for q, key in (("delay_margin_s", "plant_delay_margin_s"),
                            ("phase_margin_deg", "plant_phase_margin_deg")):  # fmt: skip
@@ -465,7 +485,7 @@ def check(spec: TuneSpec, params: dict[str, float], iterations: int | None = Non
     dm_min = spec.tune.constraints.get("min_delay_margin_s")
     if iters and dm_min is not None:
         over = {"save_every": 1, **{k: float(v) for k, v in params.items()}}
-        cfg = config_of(spec, over)
+        cfg = check_horizon(config_of(spec, over))
         g = [float(cfg.gamma)]
         lo, hi, _ = delay_bisection(g, iterations=iters, lo=1e-3, cfg=cfg)
         traj = simulate_batch(cfg, stack_params([default_params(cfg, delay_s=dm_min)]))
