@@ -15,13 +15,13 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
+from conftest import REAL_ENABLE_COMPILATION_CACHE as enable_compilation_cache  # not the no-op
 
 import hafc_jax.cache.trims as trims_module
 from hafc_jax.aircraft import linearize, load_gtm, trim
 from hafc_jax.cache import (
     cache_dir,
     cached_trim_and_linearize,
-    enable_compilation_cache,
     trim_cache_key,
     trim_cache_path,
 )

@@ -73,7 +73,9 @@ def test_resume_with_a_changed_override_is_refused(swept, capsys):
     _, spec, out = swept
     code = main(["sweep", str(spec), "-o", str(out), "--resume", "--set", "duration_s=1.0"])
     err = capsys.readouterr().err.strip()
-    assert code == 2 and "different sweep spec" in err and "\n" not in err
+    assert code == 2 and "\n" not in err and "nothing was changed" in err
+    # issue 22: the refusal named "a different sweep spec or base config" for a --set
+    assert "overrides.duration_s: 1.5 in the file, 1.0 now" in err
 
 
 def test_bad_override_is_one_line(swept, capsys, tmp_path):

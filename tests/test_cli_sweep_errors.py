@@ -93,7 +93,10 @@ def test_plot_kinds_write_pngs(tmp_path, capsys, results, argv):
         (["--select", "nu=1"], "'nu' is not a grid axis"),
         (["--select", "gamma"], "--select expects axis=value"),
         (["--select", "gamma=abc"], "is not a number"),
-        (["--select", "gamma=5"], "no finished combination matches"),
+        (
+            ["--select", "gamma=5"],
+            "no finished combination has gamma = 5; gamma = 0, 10, 100, 1000",
+        ),
         (["--kind", "metric", "--metric", "ise"], "has components; write ise:"),
         (["--kind", "metric", "--metric", "nope"], "no metric 'nope'"),
         (["--kind", "time", "--component", "z"], "has components p, q, r"),

@@ -52,7 +52,11 @@ def test_table_and_heatmap_of_the_difference(files, capsys):
         np.testing.assert_allclose(by["ise:q"]["max_abs_diff"], np.max(np.abs(ib - ia)))
         np.testing.assert_allclose(by["ise:q"]["mean_b"], np.mean(ib))
         np.testing.assert_allclose(by["hf_fraction"]["max_abs_diff"], np.max(np.abs(hfb - hfa)))
-        assert by["ise:q"]["at"] == int(np.argmax(np.abs(ib - ia)))
+        assert by["ise:q"]["at_abs"] == int(np.argmax(np.abs(ib - ia)))
+        # issue 22: 'at' was the largest absolute difference's, beside the largest relative one
+        rel = np.abs(ib - ia) / np.maximum(np.abs(ia), np.abs(ib))
+        assert by["ise:q"]["at_rel"] == int(np.argmax(rel))
+        np.testing.assert_allclose(by["ise:q"]["max_rel_diff"], rel.max(), rtol=1e-15)
         assert counts == {"both_done": 6, "both_ok": 6, "status_differs": 0}
         from hafc_jax.cli._compare import difference_figure
 
@@ -62,6 +66,31 @@ def test_table_and_heatmap_of_the_difference(files, capsys):
         for c in range(6):
             i, j = list(np.unique(mu)).index(mu[c]), list(np.unique(gam)).index(gam[c])
             np.testing.assert_allclose(cells[i, j], ib[c] - ia[c], rtol=1e-12)
+
+
+def test_relative_differences_never_overflow_and_the_map_diverges_at_zero(files, capsys):
+    # issue 22: a RuntimeWarning (overflow in divide) and inf leaked out; B - A used viridis
+    import warnings
+
+    from hafc_jax.cli._compare import difference_figure, relative_difference
+    from hafc_jax.io import Results
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = relative_difference([0.0, 1.0, 0.0, -2.0, 1e-300], [1e-3, 2.0, 0.0, 2.0, 0.0])
+        np.testing.assert_array_equal(r, [1.0, 0.5, 0.0, 2.0, -1.0])
+        _, f = files
+        assert main(["compare", str(f["a"]), str(f["b"]), "--no-figure"]) == 0
+        out = capsys.readouterr().out
+        assert "inf" not in out and "gamma=" in out and "mu=" in out
+        with Results(f["a"]) as ra, Results(f["b"]) as rb:
+            fig = difference_figure(ra, rb, metric="ise:q", x="gamma", y="mu")
+            im = fig.axes[0].images[0]
+            assert im.get_cmap().name.startswith("RdBu_r")
+            assert im.norm.vmin == -im.norm.vmax  # centred on zero
+            fig = difference_figure(ra, rb, metric="weight_norm_peak", x="gamma", y="mu",
+                                    relative=True)  # fmt: skip
+            assert np.isfinite(fig.axes[0].images[0].get_array()).all()
 
 
 def test_a_file_against_itself_differs_by_zero(files, capsys):

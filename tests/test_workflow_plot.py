@@ -106,10 +106,29 @@ def test_unknown_variable_and_missing_component(analysed, capsys):
     assert main(["plot", str(out), "--kind", "heatmap", "--metric", "plant_delay_margn_s:q",
                  "--select", "eta=0"]) == 2  # fmt: skip
     err = capsys.readouterr().err
-    assert "did you mean 'plant_delay_margin_s'" in err
+    assert "did you mean 'plant_delay_margin_s:q'" in err  # the component kept
     assert main(["plot", str(out), "--kind", "heatmap", "--metric", "plant_delay_margin_s",
                  "--select", "eta=0"]) == 2  # fmt: skip
     assert "per rate axis" in capsys.readouterr().err
+
+
+def test_a_misspelt_component_metric_is_matched_with_its_component(analysed, capsys):
+    # issue 22: `--metric ise_q` (the tuning docs' name) suggested 'ise', not 'ise:q'
+    _, out = analysed
+    assert main(["plot", str(out), "--kind", "metric", "--metric", "ise_q", "--x", "gamma",
+                 "--select", "mu=0,eta=0"]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "did you mean 'ise:q'?" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_selected_value_not_in_the_grid_lists_the_values_there_are(analysed, capsys):
+    # issue 22: `--select gamma=5000` said only that nothing matched
+    _, out = analysed
+    assert main(["plot", str(out), "--kind", "metric", "--metric", "ise:q", "--x", "mu",
+                 "--select", "gamma=5000,eta=0"]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "no finished combination has gamma = 5000; gamma = 0, 10, 1000" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_all_inf_heatmap_is_an_error_not_a_blank(analysed, capsys):
@@ -200,6 +219,11 @@ def test_bode_and_nyquist_mark_the_stored_margins(analysed, capsys):
         assert f"PM {pm:.1f} deg" in fig.axes[0].get_title()
         marks = [ln.get_xdata() for ln in fig.axes[0].lines if len(ln.get_xdata()) == 2]
         assert any(np.allclose(x, [wc, wc]) for x in marks)
+        # issue 22: the phase ran +90..+270 deg with the -180 deg line at the bottom: the
+        # curve is now on the branch where the phase at the gain crossover is -180 + PM
+        w_ph, ph = fig.axes[1].lines[0].get_data()
+        ph_c = np.interp(np.log(wc), np.log(w_ph), ph)
+        np.testing.assert_allclose(ph_c, -180.0 + pm, atol=0.05)
         fig = figure(res, "nyquist", select_text=sel)
         dot = [ln for ln in fig.axes[0].lines if ln.get_label().startswith("|L| = 1")][0]
         L = frequency_response(num, den, [wc])[0]
@@ -211,3 +235,87 @@ def test_bode_and_nyquist_mark_the_stored_margins(analysed, capsys):
     )
     assert main(["plot", str(out), "--kind", "nyquist", "--select", "mu=0.5"]) == 2
     assert "several combinations" in capsys.readouterr().err
+
+
+def test_a_history_figure_of_a_selection_names_it_in_its_title(analysed):
+    # issue 22: `--select gamma=10000` gave a figure with no title and no Gamma on it
+    from hafc_jax.io import Results
+    from hafc_jax.plotting.sweep_figures import figure
+
+    _, out = analysed
+    with Results(out) as res:
+        for kind in ("time", "weights"):
+            fig = figure(res, kind, select_text=["gamma=1000,mu=0.5,eta=0"])
+            title = fig.axes[0].get_title() or fig.get_suptitle()
+            assert out.name in title and "Γ = " in title and "μ = 0.5" in title, title
+
+
+def test_a_gain_margin_below_0_db_says_what_it_means():
+    # issue 22: an unexplained "GM -31.9 dB" (a conditionally stable loop's gain reduction)
+    from hafc_jax.plotting.loops import gm_text
+
+    assert gm_text(10 ** (-31.9 / 20)) == "-31.9 dB (unstable if the gain falls 31.9 dB)"
+    assert gm_text(10 ** (6.0 / 20)) == "6.0 dB" and gm_text(np.inf) == "inf"
+
+
+def test_heatmaps_share_one_frame_one_tick_style_and_say_what_they_draw(analysed):
+    # issue 22: the main job's two maps placed the same star at different x (their cell
+    # extents differed with the colour-bar label), heatmap ticks mixed '0, 100, 1000, 10^4',
+    # and a colour-bar label printed the raw name and formula
+    from hafc_jax.io import Results
+    from hafc_jax.plotting.metrics import tick_labels
+    from hafc_jax.plotting.sweep_figures import figure
+
+    _, out = analysed
+    frames, stars = [], []
+    with Results(out) as res:
+        for metric in ("ise:q", "plant_delay_margin_s:q"):
+            fig = figure(res, "heatmap", metric=metric, x="gamma", y="mu",
+                         select_text=["eta=0"])  # fmt: skip
+            fig.canvas.draw()
+            ax = fig.axes[0]
+            frames.append(tuple(np.round(ax.get_position().bounds, 6)))
+            stars.append(ax.transData.transform((2, 1)))
+            label = fig.axes[1].get_ylabel()
+            assert "min_i" not in label and "PM_i" not in label, label
+        assert label.startswith("predicted delay margin at the plant input, pitch rate q (s)")
+    assert frames[0] == frames[1]
+    np.testing.assert_allclose(stars[0], stars[1])
+    assert tick_labels([0.0, 100.0, 1000.0, 1e4]) == ["0", "$10^{2}$", "$10^{3}$", "$10^{4}$"]
+    assert tick_labels([0.0, 0.5, 2.0]) == ["0", "0.5", "2"]
+
+
+def test_a_contour_of_another_quantity_on_a_heatmap(analysed, capsys):
+    # issue 22: contours (e.g. the 50 ms margin line) on any heatmap
+    from hafc_jax.io import Results
+    from hafc_jax.plotting.sweep_figures import figure, heatmap_grid
+
+    _, out = analysed
+    with Results(out) as res, h5py.File(out, "r") as f:
+        dm = f["analysis/plant_delay_margin_s"][:, 1]
+        from hafc_jax.plotting.sweep_figures import select
+
+        combos = select(res, [{"eta": 0.0}])
+        _, _, grid, _ = heatmap_grid(res, combos, dm, "gamma", "mu")
+        level = float(np.nanmean([np.nanmin(grid), np.nanmax(grid)]))
+        fig = figure(res, "heatmap", metric="ise:q", x="gamma", y="mu", select_text=["eta=0"],
+                     contour=f"plant_delay_margin_s:q={level}")  # fmt: skip
+    (cs,) = [c for c in fig.axes[0].collections if hasattr(c, "levels")]
+    assert list(cs.levels) == [level]
+    verts = np.concatenate([s for s in cs.allsegs[0] if len(s)])
+    for xv, yv in verts:  # each vertex lies where the margin (bilinear in cells) is the level
+        j0, i0 = (
+            min(int(np.floor(xv)), grid.shape[1] - 2),
+            min(int(np.floor(yv)), grid.shape[0] - 2),
+        )
+        tx, ty = xv - j0, yv - i0
+        g = grid[i0 : i0 + 2, j0 : j0 + 2]
+        v = (g[0, 0] * (1 - tx) * (1 - ty) + g[0, 1] * tx * (1 - ty) + g[1, 0] * (1 - tx) * ty
+             + g[1, 1] * tx * ty)  # fmt: skip
+        assert v == pytest.approx(level, rel=1e-9)
+    assert main(["plot", str(out), "--kind", "heatmap", "--select", "eta=0",
+                 "--contour", "plant_delay_margin_s:q=99"]) == 2  # fmt: skip
+    assert "is not crossed here" in capsys.readouterr().err
+    assert main(["plot", str(out), "--kind", "metric", "--x", "gamma", "--select", "mu=0,eta=0",
+                 "--contour", "0.05"]) == 2  # fmt: skip
+    assert "--contour draws on a heatmap" in capsys.readouterr().err

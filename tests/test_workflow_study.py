@@ -71,3 +71,26 @@ def test_prediction_records_its_run_and_the_command_checks_its_folder(tmp_path, 
     code = main(["study", "prediction", "--out", str(tmp_path / "no" / "such")])
     assert code == 2 and "does not exist" in capsys.readouterr().err
     assert main(["study"]) == 2
+
+
+def test_the_prediction_study_writes_to_out_and_names_its_gains_as_the_readme(
+    monkeypatch, tmp_path, capsys
+):
+    # issue 22: --out defaulted to docs/figures (the committed figures), and `--gains study`
+    # meant Kp = Ki = 3 where the README calls Kp = 12, Ki = 36 the study's gains
+    from hafc_jax.cli.main import build_parser
+    from hafc_jax.studies import prediction
+
+    args = build_parser().parse_args(["study", "prediction"])
+    assert args.out == "out/study" and args.gains == "soft"
+    seen = []
+
+    def fake_study(fg, dg, it, **over):
+        seen.append(over)
+        raise SystemExit(0)  # stop before writing anything
+
+    monkeypatch.setattr(prediction, "run_study", fake_study)
+    for gains, kp in (("soft", None), ("study", (12.0, 12.0, 12.0)), ("gtm", (12.0, 12.0, 12.0))):
+        with pytest.raises(SystemExit):
+            prediction.main(["--quick", "--gains", gains, "--out", str(tmp_path)])
+        assert seen[-1].get("kp") == kp

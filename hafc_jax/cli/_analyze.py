@@ -98,19 +98,31 @@ def sweep_config(res) -> dict:
     raw = res.attr("config_json")
     if not raw:
         raise UserError(f"{res.path} has no config_json attribute (not written by hafc sweep?)")
-    cfg = json.loads(raw)
+    try:
+        cfg = json.loads(raw)
+    except (TypeError, ValueError) as exc:
+        raise UserError(f"{res.path}: attribute config_json is not JSON ({exc})") from None
+    if not isinstance(cfg, dict):
+        raise UserError(f"{res.path}: attribute config_json is not a config (a JSON object)")
     missing = [k for k in ("kp", "ki", "direct", "indirect") if k not in cfg]
     if missing:
         raise UserError(f"{res.path}: config_json lacks {', '.join(missing)}")
-    window = cfg.get("pe_window_s") or [0.0, None]
-    window = [math.inf if w is None else float(w) for w in window]  # JSON null: inf
-    return {
-        "kp": [float(v) for v in cfg["kp"]],
-        "ki": [float(v) for v in cfg["ki"]],
-        "direct": bool(cfg["direct"]),
-        "indirect": str(cfg["indirect"]),
-        "pe_window_s": window,
-    }
+    try:
+        window = cfg.get("pe_window_s") or [0.0, None]
+        window = [math.inf if w is None else float(w) for w in window]  # JSON null: inf
+        out = {
+            "kp": [float(v) for v in cfg["kp"]],
+            "ki": [float(v) for v in cfg["ki"]],
+            "direct": bool(cfg["direct"]),
+            "indirect": str(cfg["indirect"]),
+            "laws": [str(n) for n in cfg.get("laws") or ()],  # empty: direct/indirect name them
+            "pe_window_s": window,
+        }
+    except (TypeError, ValueError) as exc:
+        raise UserError(f"{res.path}: config_json has a bad value ({exc})") from None
+    if len(out["kp"]) != 3 or len(out["ki"]) != 3 or len(window) != 2:
+        raise UserError(f"{res.path}: config_json's kp, ki need 3 values, pe_window_s 2")
+    return out
 
 
 def _check_can_write(path) -> None:
@@ -149,20 +161,22 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
     from hafc_jax.analysis import analyze
     from hafc_jax.analysis.excitation import (
         DEFAULT_GAMMA_MODE,
-        analysis_law,
+        config_law,
+        law_label,
         learning_inputs,
         pe_levels,
     )
     from hafc_jax.cli.main import UserError
     from hafc_jax.io import Results, ResultsFileError
     from hafc_jax.io.analysis_store import field_origins, flatten_analysis, write_analysis
+    from hafc_jax.tuning.objective import LEARNING_FIELDS
 
     gamma_mode = gamma_mode or DEFAULT_GAMMA_MODE
     try:
         with Results(path) as res:
             cfg = sweep_config(res)
             try:
-                law = analysis_law(cfg["direct"], cfg["indirect"])
+                law = config_law(cfg)
             except ValueError as exc:
                 raise UserError(str(exc)) from None
             rows = np.flatnonzero(res.done)
@@ -173,7 +187,12 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
             if missing:
                 raise UserError(f"{path}: metrics {', '.join(missing)} missing (old closed loop?)")
             pe = pe_levels(*(res.metric(m)[rows] for m in names), gamma_mode=gamma_mode)
-            params = {k: res.param(k)[rows] for k in ("gamma", "mu", "lam", "r")}
+            params = {}
+            for k in LEARNING_FIELDS:  # a file from before a law's field existed lacks it
+                try:
+                    params[k] = res.param(k)[rows]
+                except (KeyError, ResultsFileError):
+                    continue
             # per-run gains where the file has them (Kp, Ki are run parameters: sweepable)
             gains = {}
             for stem in ("kp", "ki"):
@@ -192,7 +211,7 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
     result = analyze(kp, ki, law=law, **learn, **pe)
     out = flatten_analysis(result)
     attrs = {
-        "law": law,
+        "law": law_label(law),
         "gamma_mode": gamma_mode,
         "pe_window_s": np.asarray(cfg["pe_window_s"], np.float64),
         "description": "bounded linear stability analysis per combination and axis; "
@@ -205,7 +224,11 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
         write_analysis(path, rows, out, field_attrs(field_origins(result)), attrs)
     except ResultsFileError as exc:
         raise UserError(str(exc)) from None
-    return {"law": law, "n": int(rows.size), **stability_counts(out["eig_real"], out["eig_imag"])}
+    return {
+        "law": law_label(law),
+        "n": int(rows.size),
+        **stability_counts(out["eig_real"], out["eig_imag"]),
+    }
 
 
 def stability_counts(eig_real, eig_imag) -> dict[str, int]:
@@ -229,4 +252,7 @@ def run(args) -> int:
         f"{s['n_unstable']} with an eigenvalue in the open right half-plane, "
         f"{s['n_marginal']} with one on the imaginary axis (s = 0 where a learning rate is 0)"
     )
+    from hafc_jax.cli._inspect import analysis_lines, read_analysis_fields
+
+    print("\n".join(analysis_lines(read_analysis_fields(args.results))))
     return 0

@@ -97,9 +97,20 @@ def _columns(res) -> dict[str, np.ndarray]:
     return out
 
 
+def relative_difference(a, b) -> np.ndarray:
+    """(B - A) / max(|A|, |B|): in [-2, 2], 0 where both are 0, never inf (a value of 0 in A
+    against a small one in B is a relative difference of 1, not an overflow)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    scale = np.maximum(np.abs(a), np.abs(b))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(scale > 0, (b - a) / np.where(scale > 0, scale, 1.0), 0.0)
+
+
 def difference_table(ra, rb) -> tuple[list[dict], dict]:
-    """Rows ``{metric, mean_a, mean_b, max_abs_diff, max_rel_diff, at}`` over combinations
-    done and ok in both files, and counts ``{both_done, both_ok, status_differs}``."""
+    """Rows ``{metric, mean_a, mean_b, max_abs_diff, at_abs, max_rel_diff, at_rel}`` over
+    combinations done and ok in both files (``at_*``: the combination where each maximum
+    sits; relative differences by ``relative_difference``), and counts ``{both_done, both_ok,
+    status_differs}``."""
     done = ra.done & rb.done
     sa = ra.metric("status") if "status" in ra.metric_names else np.zeros(ra.n, int)
     sb = rb.metric("status") if "status" in rb.metric_names else np.zeros(rb.n, int)
@@ -112,17 +123,18 @@ def difference_table(ra, rb) -> tuple[list[dict], dict]:
         if not fin.any():
             continue
         d = b[fin] - a[fin]
-        scale = np.maximum(np.abs(a[fin]), np.finfo(float).tiny)
-        rel = np.abs(d) / scale
-        k = int(np.argmax(np.abs(d)))
+        rel = np.abs(relative_difference(a[fin], b[fin]))
+        k, kr = int(np.argmax(np.abs(d))), int(np.argmax(rel))
+        where = np.flatnonzero(ok)[np.flatnonzero(fin)]
         rows.append(
             {
                 "metric": name,
                 "mean_a": float(np.mean(a[fin])),
                 "mean_b": float(np.mean(b[fin])),
                 "max_abs_diff": float(np.abs(d[k])),
-                "max_rel_diff": float(np.max(rel)),
-                "at": int(np.flatnonzero(ok)[np.flatnonzero(fin)[k]]),
+                "at_abs": int(where[k]),
+                "max_rel_diff": float(rel[kr]),
+                "at_rel": int(where[kr]),
             }
         )
     counts = {
@@ -133,17 +145,22 @@ def difference_table(ra, rb) -> tuple[list[dict], dict]:
     return rows, counts
 
 
-def format_table(rows, counts, name_a: str, name_b: str) -> str:
+def format_table(rows, counts, name_a: str, name_b: str, coords=None) -> str:
+    """The table; ``coords(combination) -> str`` names a combination's grid coordinates."""
     head = (
         f"A = {name_a}, B = {name_b}: {counts['both_done']} combinations done in both, "
         f"{counts['both_ok']} ok in both, {counts['status_differs']} with different status"
     )
-    lines = [head, f"{'metric':<28} {'mean A':>11} {'mean B':>11} {'max |B-A|':>11} "
-             f"{'max rel':>9}  at"]  # fmt: skip
+    lines = [head, "(max rel: |B - A| / max(|A|, |B|); 'at': the combination of each maximum, "
+                   "with its grid coordinates)",
+             f"{'metric':<28} {'mean A':>11} {'mean B':>11} {'max |B-A|':>11} {'at':>6} "
+             f"{'max rel':>9} {'at':>6}  (coordinates of the max rel)"]  # fmt: skip
     for r in rows:
+        where = coords(r["at_rel"]) if coords else ""
         lines.append(
             f"{r['metric']:<28} {r['mean_a']:>11.4g} {r['mean_b']:>11.4g} "
-            f"{r['max_abs_diff']:>11.3g} {r['max_rel_diff']:>9.2g}  {r['at']}"
+            f"{r['max_abs_diff']:>11.3g} {r['at_abs']:>6} {r['max_rel_diff']:>9.2g} "
+            f"{r['at_rel']:>6}  {where}"
         )
     return "\n".join(lines)
 
@@ -166,8 +183,8 @@ def difference_figure(ra, rb, *, metric, x="", y="", select_text=(), relative=Fa
         raise FigureError("no combination selected is done in both files")
     za, lab = _metric_values(ra, metric)
     zb, _ = _metric_values(rb, metric)
-    diff = (zb - za) / np.abs(za) if relative else zb - za
-    what = f"({lab.splitlines()[0]}: B - A)" + (" / |A|" if relative else "")
+    diff = relative_difference(za, zb) if relative else zb - za
+    what = f"({lab.splitlines()[0]}: B - A)" + (" / max(|A|, |B|)" if relative else "")
     varying = _varying(ra, combos)
     drawn = [a for a in (x, y) if a] or varying[:2]
     for a in drawn:
@@ -179,7 +196,8 @@ def difference_figure(ra, rb, *, metric, x="", y="", select_text=(), relative=Fa
         xu, yu, grid, _ = heatmap_grid(ra, combos, diff, drawn[0], drawn[1])
         if not np.isfinite(grid).any():
             raise FigureError(f"the difference of {metric} is nowhere finite")
-        return heatmap(xu, yu, grid, x_axis=drawn[0], y_axis=drawn[1], zlabel=what, title=title)
+        return heatmap(xu, yu, grid, x_axis=drawn[0], y_axis=drawn[1], zlabel=what, title=title,
+                       diverging=True)  # fmt: skip
     others = [a for a in varying if a != drawn[0]]
     if others:
         raise FigureError(
@@ -213,7 +231,9 @@ def run(args) -> int:
             except GridMismatch as exc:
                 raise UserError(str(exc)) from None
             rows, counts = difference_table(ra, rb)
-            print(format_table(rows, counts, str(a), str(b)))
+            vals = ra.values_at(np.arange(ra.n))
+            where = lambda c: ", ".join(f"{k}={vals[k][c]:.4g}" for k in ra.axis_names)  # noqa: E731
+            print(format_table(rows, counts, str(a), str(b), where))
             if args.no_figure:
                 return 0
             try:

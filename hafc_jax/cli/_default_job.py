@@ -8,7 +8,7 @@
    map file's ``analysis/`` group;
 4. beside the file: the time-history figure and heatmaps of the pitch-rate ISE, the HF
    fraction and the predicted delay margin (plant input, pitch axis), the best combination
-   marked;
+   marked, and the map's interactive report (``OUT_report.html``, ``hafc report``);
 5. a summary: the combination with the lowest pitch-rate ISE among those that ran without
    failure and keep a predicted delay margin of at least ``DEFAULT_DELAY_MARGIN_S``, next to the
    unconstrained best; also written as ``OUT_summary.json`` with the run length and grid it
@@ -41,6 +41,7 @@ def paths(out: str | Path) -> dict[str, Path]:
         "hf": Path(f"{stem}_map_hf_fraction.png"),
         "delay": Path(f"{stem}_map_delay_margin_q.png"),
         "summary": Path(f"{stem}_summary.json"),
+        "report": Path(f"{stem}_report.html"),
     }
 
 
@@ -156,7 +157,10 @@ def run_default_job(args, curves_spec=None, map_spec=None, delay_margin_s=None) 
             config = json.loads(res.attr("config_json"))
     except (FigureError, ResultsFileError, KeyError) as exc:
         raise UserError(str(exc)) from None
-    for key in ("time", "ise", "hf", "delay"):
+    from hafc_jax.explore.report import write_report
+
+    write_report(p["map"], p["report"])
+    for key in ("time", "ise", "hf", "delay", "report"):
         print(p[key])
     best["run"] = {
         "file": str(p["map"]),

@@ -1,6 +1,7 @@
 """``hafc grad SPEC.toml [--json] [--set key=value ...]``: the objective and its gradient.
 
-At the tune spec's starting points (``[tune.parameters]``' ``start`` lists, or its random
+At the tune spec's starting points, those ``hafc tune`` starts from (the best points of its
+``scan`` where the spec has one, else ``[tune.parameters]``' ``start`` lists or its random
 starts): the objective, the constrained quantities, and their derivatives with respect to each
 tuned parameter in its coordinates (``d/d ln p`` for log parameters), one batched call.
 """
@@ -55,11 +56,12 @@ def run(args) -> int:
 
     from ..tuning import evaluate
     from ..tuning.gradient import to_params
-    from ..tuning.tuner import config_of, start_points
+    from ..tuning.tuner import config_of, scan_starts, start_points
 
     spec = load(args)
     cfg = config_of(spec)
-    x = start_points(spec)
+    # the points `hafc tune` would start from: the scan's best where the spec has one
+    x = scan_starts(spec)[0] if spec.tune.scan else start_points(spec)
     p = np.asarray(to_params(x, spec.coords))
     res = evaluate(
         cfg, {n: p[:, i] for i, n in enumerate(spec.names)},

@@ -132,11 +132,14 @@ def linearize_report(damage: int, eas_kt: float, altitude_ft: float) -> dict:
             "D": np.zeros((n, m)).tolist(),
         }
 
+    from ..aircraft.modes import open_loop_modes
+
     return {
         "damage_case": damage,
         "eas_kt": eas_kt,
         "altitude_ft": altitude_ft,
         "trim": trim_out,
+        "modes": open_loop_modes(lin.A, lin.lon_A, lin.lat_A, float(tr.tas)),
         "longitudinal": block(
             ["V_ftps", "alpha_rad", "q_radps", "theta_rad"], ["elevator_deg"],
             lin.lon_A, lin.lon_B, "deg",
@@ -178,6 +181,14 @@ def _print_text(rep: dict) -> None:
         f"aileron {t['aileron_deg']:.4f}  rudder {t['rudder_deg']:.4f} deg  "
         f"throttle {t['throttle_pct']:.2f}%  (residual {t['residual_max']:.1e})"
     )
+    print("\nopen-loop modes (full 8-state A; docs/aircraft.md):")
+    print(f"  {'mode':<24} {'eigenvalue, 1/s':>22} {'freq, rad/s':>11} {'damping':>8} "
+          f"{'time const, s':>13} {'lon share':>9}")  # fmt: skip
+    for m in rep["modes"]:
+        re, im = m["eigenvalue"]
+        ev = f"{re:.4f} +/- {im:.4f}j" if m["oscillatory"] else f"{re:.4f}"
+        print(f"  {m['name']:<24} {ev:>22} {m['frequency_radps']:>11.4f} {m['damping']:>8.4f} "
+              f"{m['time_constant_s']:>13.4g} {m['longitudinal_share']:>9.2f}")  # fmt: skip
     with np.printoptions(precision=5, suppress=True, linewidth=120):
         for key in ("longitudinal", "lateral"):
             b = rep[key]

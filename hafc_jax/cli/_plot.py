@@ -35,6 +35,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--y", default="", help="grid axis along y (heatmap)")
     p.add_argument("--title", default="", help="figure title")
     p.add_argument(
+        "--contour", default=None, metavar="[QUANTITY=]VALUE",
+        help="heatmap: a contour line where QUANTITY (default: the drawn one) equals VALUE, "
+        "e.g. plant_delay_margin_s:q=0.05 over an ISE map",
+    )  # fmt: skip
+    p.add_argument(
         "--loop",
         default="plant_input",
         help="bode, nyquist: the analysis loop, plant_input (where a delay acts; default) or "
@@ -58,11 +63,14 @@ def run(args) -> int:
         raise UserError(f"--kind must be one of {', '.join(KINDS)}, got {args.kind!r}")
     if args.weights not in ("direct", "indirect"):
         raise UserError(f"--weights must be direct or indirect, got {args.weights!r}")
+    from hafc_jax.io.tune_store import is_tune_file
     from hafc_jax.plotting import OutputPathError, check_output
     from hafc_jax.plotting.sweep_figures import default_output
 
+    tune_file = is_tune_file(args.results)
     out = Path(
         args.output
+        or (str(Path(args.results).with_suffix(".tune.png")) if tune_file else None)
         or default_output(
             args.results,
             args.kind,
@@ -78,14 +86,16 @@ def run(args) -> int:
         check_output(out)  # before the file is read or anything drawn
     except OutputPathError as exc:
         raise UserError(f"-o: {exc}") from None
-    from hafc_jax.io.tune_store import is_tune_file
-
-    if is_tune_file(args.results):  # a `hafc tune` file: iterates and paths (plotting/tuning.py)
+    if tune_file:  # a `hafc tune` file: iterates and paths (plotting/tuning.py)
         from hafc_jax.io.tune_store import read_tune
         from hafc_jax.plotting import save
         from hafc_jax.plotting.tuning import tune_figure
 
-        print(save(tune_figure(read_tune(args.results), args.title), out))
+        try:
+            tune = read_tune(args.results)
+        except ResultsFileError as exc:
+            raise UserError(str(exc)) from None
+        print(save(tune_figure(tune, args.title), out))
         return 0
     try:
         with Results(args.results) as res:
@@ -103,6 +113,7 @@ def run(args) -> int:
                     y=args.y,
                     title=args.title,
                     loop=args.loop,
+                    contour=args.contour,
                 )
             except FigureError as exc:
                 raise UserError(str(exc)) from None

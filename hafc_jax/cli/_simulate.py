@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 
 def add_parser(subparsers) -> None:
@@ -18,7 +19,31 @@ def add_parser(subparsers) -> None:
         help="override a config key (value parsed as TOML); repeatable",
     )
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    p.add_argument("--plot", default=None, metavar="OUT.png",
+                   help="draw the run's rates (with their references) and surfaces")  # fmt: skip
+    p.add_argument("--save", default=None, metavar="OUT.csv",
+                   help="write the run's time history as CSV (t, rates, references, surfaces; "
+                   "rad/s and rad)")  # fmt: skip
     p.set_defaults(func=run)
+
+
+HISTORY_COLUMNS = (
+    ["t_s"] + [f"omega_{r}_radps" for r in "pqr"] + [f"omega_ref_{r}_radps" for r in "pqr"]
+    + [f"{s}_rad" for s in ("aileron", "elevator", "rudder")]
+)  # fmt: skip
+
+
+def _save_history(path, h) -> None:
+    import csv
+
+    import numpy as np
+
+    cols = np.column_stack([np.asarray(h.t), np.asarray(h.omega), np.asarray(h.omega_ref),
+                            np.asarray(h.surfaces)])  # fmt: skip
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(HISTORY_COLUMNS)
+        w.writerows([[repr(float(v)) for v in row] for row in cols])
 
 
 def _to_python(x):
@@ -42,9 +67,23 @@ def run(args: argparse.Namespace) -> int:
         parse_overrides,
         simulate,
     )
+    from ..plotting import OutputPathError, check_output
     from ..sweep.budget import BudgetError, check_horizon_overrides, check_simulation
     from .main import UserError
 
+    if args.plot is not None:
+        try:
+            check_output(Path(args.plot))  # before anything runs
+        except OutputPathError as exc:
+            raise UserError(f"--plot: {exc}") from None
+    if args.save is not None:
+        folder = Path(args.save).parent
+        if not folder.is_dir():
+            raise UserError(f"--save: the folder {folder} does not exist")
+        if Path(args.save).is_dir():
+            raise UserError(f"--save: {args.save} is a directory")
+    if Path(args.config).exists() and not Path(args.config).is_file():
+        raise UserError(f"config {args.config} is not a regular file (a directory?)")
     if not Path(args.config).is_file():
         raise UserError(f"config file not found: {args.config}")
     try:
@@ -68,4 +107,20 @@ def run(args: argparse.Namespace) -> int:
         for k, v in metrics.items():
             if k not in ("ise", "status"):
                 print(f"{k}: {v}")
+    h = traj.history
+    if args.save:
+        _save_history(args.save, h)
+        print(f"wrote {args.save}", file=sys.stderr if args.json else sys.stdout)
+    if args.plot:
+        import numpy as np
+
+        from ..plotting import save
+        from ..plotting.time_history import run_history
+
+        sets = ", ".join(args.overrides)
+        title = Path(args.config).name + (f" ({sets})" if sets else "")
+        fig = run_history(np.asarray(h.t), np.asarray(h.omega), np.asarray(h.omega_ref),
+                          np.asarray(h.surfaces), title=title)  # fmt: skip
+        save(fig, args.plot)
+        print(f"wrote {args.plot}", file=sys.stderr if args.json else sys.stdout)
     return 0

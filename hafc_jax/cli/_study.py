@@ -1,6 +1,6 @@
 """``hafc study prediction|claims``: the studies behind the README's numbers, as commands.
 
-- ``hafc study prediction [--plant linear|gtm] [--gains study|gtm] [--quick] [--out DIR]``:
+- ``hafc study prediction [--plant linear|gtm] [--gains soft|study] [--quick] [--out DIR]``:
   the prediction-vs-simulation study (``hafc_jax.studies.prediction``; docs/analysis.md): the
   predicted delay margin and adaptive-pair frequency against a batched bisection of the
   destabilising delay and the simulated signal. Writes ``DIR/analysis_prediction*.{json,png}``;
@@ -33,12 +33,14 @@ def add_parser(subparsers) -> None:
     )
     pr.add_argument("--plant", choices=("linear", "gtm"), default="linear",
                     help="linear (default) or gtm: the nonlinear GTM study")  # fmt: skip
-    pr.add_argument("--gains", choices=("study", "gtm"), default="study",
-                    help="linear plant: k_p = k_i = 3 (study, default) or the GTM study's "
-                    "k_p = 12, k_i = 36 (gtm)")  # fmt: skip
+    pr.add_argument("--gains", choices=("soft", "study", "gtm"), default="soft",
+                    help="linear plant: soft, k_p = k_i = 3 (default, the reference run), or "
+                    "study, the GTM study's k_p = 12, k_i = 36 (gtm: its older name)")  # fmt: skip
     pr.add_argument("--quick", action="store_true", help="fewer Gammas and iterations")
     pr.add_argument("--iterations", type=int, default=None, help="bisection iterations (gtm)")
-    pr.add_argument("--out", default="docs/figures", help="output folder (docs/figures)")
+    pr.add_argument("--out", default="out/study",
+                    help="output folder (default out/study; --out docs/figures rewrites the "
+                    "committed figures)")  # fmt: skip
     pr.set_defaults(func=run_prediction)
     cl = sub.add_parser(
         "claims",

@@ -102,13 +102,13 @@ def _precheck_counts(path) -> None:
     combination (hafc_jax.sweep.budget), against the memory cap."""
     import math
     import tomllib
-    from pathlib import Path
 
-    from hafc_jax.sweep import budget
+    from hafc_jax._textfile import loads_toml, read_text
+    from hafc_jax.sweep import SpecError, budget
 
     try:
-        data = tomllib.loads(Path(path).read_text())
-    except (tomllib.TOMLDecodeError, OSError):
+        data = loads_toml(read_text(path, "sweep spec", SpecError))
+    except (tomllib.TOMLDecodeError, SpecError):
         return  # the spec parser reports it
     grid = data.get("grid") if isinstance(data, dict) else None
     if not isinstance(grid, dict):

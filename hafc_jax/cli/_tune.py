@@ -32,31 +32,77 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def verify_record(res: dict, spec) -> dict:
+    """What ``verify`` did, for the file and the printout: each check by simulation (the
+    limit in use, the point checked, whether it held at the constraint's delay) and the
+    limits in use at the end against the spec's."""
+    rounds = [{"limit": r["limit"], "params": r["params"], "stable": bool(r["stable"]),
+               "iteration": r["iteration"]} for r in res.get("verify_rounds", [])]  # fmt: skip
+    return {"rounds": rounds, "limits": dict(res.get("limits", {})),
+            "spec_limits": dict(spec.tune.constraints)}  # fmt: skip
+
+
+def verify_lines(verify: dict) -> list[str]:
+    """One line per check by simulation, and one when the limit in use moved."""
+    out = []
+    for k, r in enumerate(verify.get("rounds", [])):
+        point = ", ".join(f"{n} = {v:.6g}" for n, v in r["params"].items())
+        held = "stable" if r["stable"] else "NOT stable"
+        out.append(f"verify {k + 1}: best under a predicted margin >= {r['limit']:.4g} s "
+                   f"({point}) is {held} at the constraint's delay in simulation")  # fmt: skip
+    for name, lim in verify.get("limits", {}).items():
+        was = verify.get("spec_limits", {}).get(name)
+        if was is not None and lim != was:
+            out.append(
+                f"verify: the limit on {name} in use is {lim:.4g} (the spec's {was:g}), "
+                "raised where the prediction was optimistic; the answer is under it"
+            )
+    return out
+
+
 def run(args) -> int:
     from pathlib import Path
 
     from ..io.tune_store import TuneWriter
-    from ..tuning.tuner import check, objective_map, tune
+    from ..sweep.budget import BudgetError, check_writable
+    from ..tuning.tuner import check, needs_horizon, objective_map, tune
     from ._grad import load
     from .main import UserError
 
     spec = load(args)
+    from ..closed_loop import ConfigError
+
+    try:  # the checks by simulation need a long enough horizon: said before any work
+        needs_horizon(spec, final_check=not args.no_check)
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
     out = Path(args.output or Path("out") / f"{spec.name}.tune.h5")
     if out.exists() and not args.overwrite:
         raise UserError(f"{out} exists (use --overwrite)")
+    try:
+        check_writable(out)  # a directory, a path under a file, nowhere to write: before mkdir
+    except BudgetError as exc:
+        raise UserError(str(exc)) from None
+    made_dir = None
     if not out.parent.is_dir():
         if not out.parent.parent.is_dir():
             raise UserError(f"directory {out.parent.parent} does not exist")
         out.parent.mkdir()
-    from ..closed_loop import ConfigError
+        made_dir = out.parent
 
     with TuneWriter(out, spec, overwrite=args.overwrite) as w:
         try:
             res = tune(spec, store=w, progress=not args.no_progress)
         except ConfigError as exc:  # e.g. verify on a horizon too short for its check
+            w.close()  # refused: nothing is left behind (the file, the folder made for it)
+            out.unlink(missing_ok=True)
+            if made_dir is not None:
+                made_dir.rmdir()
             raise UserError(str(exc)) from None
         best = res["best"]
         w.write_json("best", best)
+        verify = verify_record(res, spec)
+        w.write_json("verify", verify)
         summary = {"file": str(out), "best": best, "iterations": res["calls"],
                    "starts": res["starts"]}  # fmt: skip
         if best is not None and not args.no_check:
@@ -68,6 +114,8 @@ def run(args) -> int:
         print(json.dumps(summary, indent=2, default=float))
         return 0
     print(out)
+    for line in verify_lines(verify):
+        print(line)
     if best is None:
         print("no feasible iterate")
         return 1

@@ -26,6 +26,7 @@ COMMANDS = (
     "paper",
     "grad",
     "tune",
+    "report",
 )
 
 
@@ -33,8 +34,18 @@ class UserError(Exception):
     """A problem with what the user asked for; printed as one line, exit status 2."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors as one line, exit 2, like every other error of ``hafc``
+    (argparse prints the usage block first). ``add_subparsers`` makes its sub-parsers of this
+    class too."""
+
+    def error(self, message: str):
+        message = " ".join(str(message).split())
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hafc",
         description="Hybrid adaptive flight control of the damaged NASA GTM T2 (JAX).",
     )

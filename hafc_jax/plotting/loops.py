@@ -21,13 +21,31 @@ def _freqs(margins: dict, n: int = 800):
     return np.logspace(np.log10(lo), np.log10(hi), n)
 
 
+def gm_text(gm: float) -> str:
+    """The gain margin in dB; below 0 dB it is a gain-reduction margin (a conditionally
+    stable loop: the loop is unstable once its gain falls by that much), and says so."""
+    if not np.isfinite(gm):
+        return "inf"
+    db = 20 * np.log10(gm)
+    return f"{db:.1f} dB" + (f" (unstable if the gain falls {-db:.1f} dB)" if db < 0 else "")
+
+
 def margin_text(m: dict) -> str:
-    gm = m.get("gain_margin", np.inf)
-    gm_txt = "inf" if not np.isfinite(gm) else f"{20 * np.log10(gm):.1f} dB"
+    gm_txt = gm_text(m.get("gain_margin", np.inf))
     pm, dm = m.get("phase_margin_deg", np.inf), m.get("delay_margin_s", np.inf)
     pm_txt = "inf" if not np.isfinite(pm) else f"{pm:.1f} deg"
     dm_txt = "inf" if not np.isfinite(dm) else f"{dm * 1e3:.1f} ms"
     return f"GM {gm_txt}, PM {pm_txt}, delay margin {dm_txt}"
+
+
+def phase_branch(w, ph, wc: float):
+    """The unwrapped phase (deg) moved by whole turns so that it lies in (-360, 0] at the gain
+    crossover ``wc`` (at the lowest frequency where there is none): the branch on which the
+    -180 deg line and the phase margin read as usual (the raw unwrap of a loop with
+    integrators can run +90..+270 deg)."""
+    ph = np.asarray(ph, float)
+    ref = np.interp(np.log(wc), np.log(w), ph) if np.isfinite(wc) and wc > 0 else ph[0]
+    return ph - 360.0 * np.ceil(ref / 360.0)
 
 
 def bode(num, den, margins: dict, *, title: str = ""):
@@ -38,6 +56,7 @@ def bode(num, den, margins: dict, *, title: str = ""):
     L = frequency_response(num, den, w)
     fig, axs = new_figure(2, 1, height=2.8)
     mag, ph = 20 * np.log10(np.abs(L)), np.rad2deg(np.unwrap(np.angle(L)))
+    ph = phase_branch(w, ph, margins.get("gain_crossover_freq", np.nan))
     axs[0, 0].semilogx(w, mag, lw=1.3)
     axs[0, 0].axhline(0, color="k", lw=0.6)
     axs[1, 0].semilogx(w, ph, lw=1.3)
@@ -59,7 +78,7 @@ def bode(num, den, margins: dict, *, title: str = ""):
             ax.axvline(wp, color="C3", ls="--", lw=1)
         axs[0, 0].plot([wp, wp], [mp, 0.0], "C3", lw=3)
         axs[0, 0].annotate(
-            f"GM {20 * np.log10(margins['gain_margin']):.1f} dB", (wp, mp), color="C3",
+            f"GM {gm_text(margins['gain_margin'])}", (wp, mp), color="C3",
             fontsize=8, xytext=(5, 5), textcoords="offset points",
         )  # fmt: skip
     axs[0, 0].set_ylabel("|L| (dB)")

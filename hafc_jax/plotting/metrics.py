@@ -47,6 +47,24 @@ def metric_curves(
     return fig
 
 
+HEATMAP_FRAME = (0.11, 0.2, 0.66, 0.72)  # left, bottom, width, height (figure fraction)
+HEATMAP_COLORBAR = (0.79, 0.2, 0.025, 0.72)
+
+
+def tick_labels(values) -> list[str]:
+    """One style an axis: where the labelled nonzero values are all powers of ten (a decade
+    axis), every one as 10^k (not '100, 1000, 10^4'); else each as ``fmt`` writes it."""
+    v = np.asarray(values, float)
+    nz = v[v != 0]
+    with np.errstate(divide="ignore"):
+        e = np.log10(np.abs(nz))
+    if len(nz) >= 2 and np.all(np.abs(e - np.round(e)) < 1e-9):
+        return ["0" if x == 0 else f"$10^{{{round(np.log10(abs(x)))}}}$" for x in v]
+    from ._common import fmt
+
+    return [fmt(x) for x in v]
+
+
 def _ticks(values, limit: int = 12):
     """Indices to label: every value when few; else 0 and the exact decades where there are
     at least three, else every k-th value."""
@@ -78,17 +96,19 @@ def heatmap(
     failed: np.ndarray | None = None,
     marks=(),
     contour=None,
+    diverging: bool = False,
 ):
     """z (len(y), len(x)) over two grid axes, cells labelled by value index (categorical axes,
     so decades and zeros sit side by side; at most ~12 tick labels an axis). ``failed`` (same
     shape, bool): cells of runs that diverged or went non-finite, marked with a cross. Cells
     whose value is inf or nan are grey and say so in the legend. ``marks``: ``(x value,
-    y value, label)`` tuples drawn as stars (e.g. the best combination)."""
-    from matplotlib.colors import LogNorm
+    y value, label)`` tuples drawn as stars (e.g. the best combination). ``contour``: ``(level,
+    label)`` draws z's contour at level, ``(level, label, zc)`` that of another grid ``zc`` (same
+    shape: e.g. a margin's line over an ISE map). ``diverging``: a
+    difference, drawn red/blue centred on zero (``RdBu_r``, symmetric limits)."""
+    from matplotlib.colors import CenteredNorm, LogNorm
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
-
-    from ._common import fmt
 
     fig, axs = new_figure(height=4.5, sharex=False)
     ax = axs[0, 0]
@@ -96,14 +116,23 @@ def heatmap(
     ok = np.isfinite(z) & (z > 0) if log_color else np.isfinite(z)
     finite = z[ok]
     norm = LogNorm(finite.min(), finite.max()) if log_color and finite.size else None
-    cmap = matplotlib_cmap("viridis").with_extremes(bad="0.8")
+    cmap = matplotlib_cmap("RdBu_r" if diverging else "viridis").with_extremes(bad="0.8")
+    if diverging:
+        half = float(np.max(np.abs(finite))) if finite.size else 1.0
+        norm = CenteredNorm(vcenter=0.0, halfrange=half or 1.0)
     im = ax.imshow(np.where(ok, z, np.nan), origin="lower", aspect="auto", norm=norm, cmap=cmap)
     xi, yi = _ticks(x), _ticks(y)
-    ax.set_xticks(xi, [fmt(x[i]) for i in xi], rotation=45)
-    ax.set_yticks(yi, [fmt(y[i]) for i in yi])
+    ax.set_xticks(xi, tick_labels(x[xi]), rotation=45)
+    ax.set_yticks(yi, tick_labels(y[yi]))
     ax.set_xlabel(symbol(x_axis))
     ax.set_ylabel(symbol(y_axis))
-    fig.colorbar(im, ax=ax, label=zlabel)
+    # a fixed frame (no layout engine): every heatmap of this size puts its cells, and so a
+    # marked combination, at the same place whatever its colour-bar label (the main job's maps
+    # are compared by flipping between them)
+    fig.set_layout_engine("none")
+    ax.set_position(HEATMAP_FRAME)
+    cax = fig.add_axes(HEATMAP_COLORBAR)
+    fig.colorbar(im, cax=cax, label=zlabel)
     handles = []
     if (~np.isfinite(z)).any():
         kinds = sorted({"inf" if np.isinf(v) else "nan" for v in z[~np.isfinite(z)]})
@@ -112,8 +141,9 @@ def heatmap(
         rows, cols = np.nonzero(failed)
         ms = 10 if z.size <= 100 else 4
         handles += ax.plot(cols, rows, "rx", ms=ms, mew=1.5, ls="none", label="failed run")
-    if contour is not None and np.nanmin(z) < contour[0] < np.nanmax(z):
-        cs = ax.contour(np.where(np.isfinite(z), z, np.nan), levels=[contour[0]], colors="w")
+    zc = np.asarray(contour[2], float) if contour is not None and len(contour) > 2 else z
+    if contour is not None and np.nanmin(zc) < contour[0] < np.nanmax(zc):
+        cs = ax.contour(np.where(np.isfinite(zc), zc, np.nan), levels=[contour[0]], colors="w")
         handles.append(Line2D([], [], color="w", label=contour[1]))
         del cs
     for xv, yv, lab in marks:

@@ -62,12 +62,31 @@ def select(res, alternatives: list[dict[str, float]]) -> np.ndarray:
                     f"--select: '{axis}' is not a grid axis of {res.path.name} "
                     f"(axes: {', '.join(res.axis_names)})"
                 )
-            m &= np.isclose(res.param(axis), v, rtol=1e-9, atol=1e-300)
+            hit = np.isclose(res.param(axis), v, rtol=1e-9, atol=1e-300)
+            if not (hit & done).any():
+                raise FigureError(
+                    f"--select: no finished combination has {axis} = {v:g}; "
+                    f"{_values_text(axis, res.axes[axis], v)} in {res.path.name}"
+                )
+            m &= hit
         keep |= m
     combos = np.flatnonzero(keep)
     if len(combos) == 0:
         raise FigureError("no finished combination matches the selection")
     return combos
+
+
+def _values_text(axis: str, values, asked: float, most: int = 12) -> str:
+    """An axis' values as the user would type them (``%g``): all of them up to ``most``, else
+    how many, their range and the two nearest the value asked for."""
+    vals = np.unique(np.asarray(values, float))
+    if len(vals) <= most:
+        return f"{axis} = " + ", ".join(f"{x:g}" for x in vals)
+    near = np.sort(vals[np.argsort(np.abs(vals - asked))[:2]])
+    return (
+        f"{axis} takes {len(vals)} values from {vals[0]:g} to {vals[-1]:g}, nearest "
+        f"{asked:g}: {', '.join(f'{x:g}' for x in near)}"
+    )
 
 
 def _varying(res, combos) -> list[str]:
@@ -151,7 +170,7 @@ def time_figure(res, combos, *, component: str = "q", title: str = ""):
         list(zip(labels, omega, strict=True)),
         reference=ref,
         ylabel=f"{names.get(lab, lab)} (deg/s)",
-        title=title,
+        title=_title(title, names.get(lab, lab), res, combos, []),
     )
 
 
@@ -164,7 +183,10 @@ def weights_figure(res, combos, *, weights: str = "direct", title: str = ""):
     wl = [_WEIGHT_TEX.get(w, w) for w in res.component_labels(name)] or None
     labels, w = _mark_failures(res, combos, _labels(res, combos), w, res.time)
     return weight_histories(
-        res.time, list(zip(labels, w, strict=True)), weight_labels=wl, title=title
+        res.time,
+        list(zip(labels, w, strict=True)),
+        weight_labels=wl,
+        title=_title(title, f"selected {weights}-law weights", res, combos, []),
     )
 
 
@@ -183,6 +205,28 @@ def _analysis_fields(res) -> tuple[dict, dict]:
 
 
 RATE_LABELS = ("p", "q", "r")
+_AXIS_WORDS = {"p": "roll rate p", "q": "pitch rate q", "r": "yaw rate r"}
+# The quantities figures name in words (text, units); others keep their dataset name.
+READABLE = {
+    "ise": ("ISE", "(rad/s)$^2$ s"),
+    "hf_fraction": ("high-frequency fraction of the pitch-rate error", ""),
+    "max_abs_error": ("peak tracking error", "rad/s"),
+    "plant_delay_margin_s": ("predicted delay margin at the plant input", "s"),
+    "lr_delay_margin_s": ("predicted delay margin at the learning rate", "s"),
+    "plant_phase_margin_deg": ("predicted phase margin at the plant input", "deg"),
+    "plant_gain_margin": ("predicted gain margin at the plant input", "absolute"),
+    "objective": ("objective J", "(rad/s)$^2$ s"),
+}
+
+
+def readable_label(name: str, comp: str, fallback: str) -> str:
+    """'predicted delay margin at the plant input, pitch rate q (s)' for a known quantity,
+    else ``fallback`` (its dataset name): what a colour bar or an axis says."""
+    if name not in READABLE:
+        return fallback
+    text, units = READABLE[name]
+    where = f", {_AXIS_WORDS.get(comp, comp)}" if comp else ""
+    return f"{text}{where}" + (f" ({units})" if units else "")
 
 
 def _metric_values(res, metric: str) -> tuple[np.ndarray, str]:
@@ -199,12 +243,12 @@ def _metric_values(res, metric: str) -> tuple[np.ndarray, str]:
                     f"metric '{name}' has components; write {name}:<one of {', '.join(labels)}>"
                 )
             i, lab = _component_index(res, name, comp)
-            return vals[:, i], f"{name} ({lab})"
-        return vals, name
+            return vals[:, i], readable_label(name, lab, f"{name} ({lab})")
+        return vals, readable_label(name, "", name)
     fields, attrs = _analysis_fields(res)
     if name not in fields:
         hint = "" if fields else f"; run `hafc analyze {res.path}` for the analysis variables"
-        close = difflib.get_close_matches(name, list(res.metric_names) + list(fields), n=1)
+        close = difflib.get_close_matches(metric, _metric_choices(res, fields), n=1)
         did = f" (did you mean '{close[0]}'?)" if close else ""
         raise FigureError(
             f"no metric '{name}' in {res.path.name}, nor an analysis variable{did}"
@@ -225,8 +269,22 @@ def _metric_values(res, metric: str) -> tuple[np.ndarray, str]:
     if comp not in RATE_LABELS:
         raise FigureError(f"analysis variable '{name}' has rates p, q, r; got '{comp}'")
     short = long_name.split(";")[0].split(",")[0] if long_name else ""
-    lab = f"{name} ({comp})" + (f"\n{short}" if short and len(short) < 60 else "")
-    return vals[:, RATE_LABELS.index(comp)], lab
+    formula = any(ch in short for ch in "_^/=")  # a symbol, not words: left out of a label
+    lab = f"{name} ({comp})" + (f"\n{short}" if short and len(short) < 60 and not formula else "")
+    return vals[:, RATE_LABELS.index(comp)], readable_label(name, comp, lab)
+
+
+def _metric_choices(res, fields) -> list[str]:
+    """Every name a ``--metric`` can take, components written out (``ise:q``, ``hf_fraction``,
+    ``plant_delay_margin_s:q``): what a misspelt one is matched against."""
+    out = []
+    for name in res.metric_names:
+        labels = res.component_labels(name)
+        out += [f"{name}:{lab}" for lab in labels] if labels else [name]
+    for name, vals in fields.items():
+        nd = np.ndim(vals)
+        out += [f"{name}:{r}" for r in RATE_LABELS] if nd == 2 else [name] if nd == 1 else []
+    return out
 
 
 def is_fraction(metric: str) -> bool:
@@ -367,6 +425,8 @@ def heatmap_figure(
     if not np.isfinite(grid).any():
         kinds = "inf" if np.isinf(grid).all() else "inf or nan"
         raise FigureError(f"every selected value of {metric} is {kinds}: nothing to colour")
+    if isinstance(contour, str):  # "[FIELD=]VALUE", from `hafc plot --contour`
+        contour = _contour(res, combos, contour, metric, x, y)
     return heatmap(
         xu,
         yu,
@@ -380,6 +440,24 @@ def heatmap_figure(
         marks=marks,
         contour=contour,
     )
+
+
+def _contour(res, combos, text: str, metric: str, x: str, y: str):
+    """``--contour [FIELD=]VALUE``: the line where FIELD (default: the drawn quantity) equals
+    VALUE, as ``heatmap``'s ``(level, label, grid)``."""
+    field, _, value = text.rpartition("=")
+    try:
+        level = float(value)
+    except ValueError:
+        raise FigureError(f"--contour expects [quantity=]value, got {text!r}") from None
+    field = field or metric
+    zc, lab = _metric_values(res, field)
+    _, _, grid, _ = heatmap_grid(res, combos, zc, x, y)
+    finite = grid[np.isfinite(grid)]
+    if not finite.size or not finite.min() < level < finite.max():
+        span = f"{finite.min():.4g}..{finite.max():.4g}" if finite.size else "no finite value"
+        raise FigureError(f"--contour: {field} = {level:g} is not crossed here ({span})")
+    return level, f"{lab.splitlines()[0]} = {level:g}", grid
 
 
 def default_output(
@@ -456,8 +534,12 @@ def figure(
     y: str = "",
     title: str = "",
     loop: str = "plant_input",
+    contour: str | None = None,
 ):
-    """Dispatch on ``kind`` (time | weights | metric | heatmap | rootlocus | bode | nyquist)."""
+    """Dispatch on ``kind`` (time | weights | metric | heatmap | rootlocus | bode | nyquist).
+    ``contour``: ``[FIELD=]VALUE``, a contour line on a heatmap."""
+    if contour is not None and kind != "heatmap":
+        raise FigureError(f"--contour draws on a heatmap (--kind heatmap), not --kind {kind}")
     combos = select(res, parse_select(select_text))
     if kind in ("bode", "nyquist"):
         return loop_figure(res, combos, kind, loop=loop, component=component, title=title)
@@ -468,7 +550,7 @@ def figure(
     if kind == "metric":
         return metric_figure(res, combos, metric=metric, x=x, title=title)
     if kind == "heatmap":
-        return heatmap_figure(res, combos, metric=metric, x=x, y=y, title=title)
+        return heatmap_figure(res, combos, metric=metric, x=x, y=y, title=title, contour=contour)
     if kind == "rootlocus":
         from .sweep_rootlocus import RootLocusError, rootlocus_figure
 

@@ -33,13 +33,15 @@ def rootlocus_inputs(res, combos, *, gamma_mode: str | None = None):
     ``hafc analyze`` stores for that combination and axis.
     """
     from hafc_jax.analysis import LEARNING_RATE
-    from hafc_jax.analysis.excitation import DEFAULT_GAMMA_MODE, analysis_law, pe_levels
+    from hafc_jax.analysis.excitation import DEFAULT_GAMMA_MODE, config_law, pe_levels
 
     config = json.loads(res.attr("config_json"))
     try:
-        law = analysis_law(bool(config.get("direct")), config.get("indirect", "none"))
+        law = config_law(config)
     except ValueError as exc:
         raise RootLocusError(str(exc)) from None
+    if not isinstance(law, str):
+        raise RootLocusError(f"no root-locus figure for the laws {list(law)} (the paper's only)")
     missing = [m for m in PE_METRICS if m not in res.metric_names]
     if missing:
         raise RootLocusError(f"metrics {', '.join(missing)} missing (old closed loop?)")

@@ -31,3 +31,27 @@ def time_histories(
     if title:
         ax.set_title(title)
     return fig
+
+
+def run_history(t, omega, omega_ref, surfaces, *, title: str = ""):
+    """One run's time history (``hafc simulate --plot``): the roll, pitch and yaw rates with
+    their reference-model outputs (dashed), and the three surfaces; deg/s and deg."""
+    fig, axs = new_figure(4, 1, height=1.9)
+    d = 180.0 / np.pi
+    for k, name in enumerate(("roll rate p", "pitch rate q", "yaw rate r")):
+        ax = axs[k, 0]
+        ax.plot(t, omega[:, k] * d, lw=1.2, label="aircraft")
+        ax.plot(t, omega_ref[:, k] * d, "k--", lw=1, label="reference model")
+        ax.set_ylabel(f"{name}\n(deg/s)", fontsize=8)
+        ax.grid(alpha=0.3)
+    axs[0, 0].legend(fontsize=7, loc="upper right")
+    ax = axs[3, 0]
+    for k, name in enumerate(("aileron", "elevator", "rudder")):
+        ax.plot(t, surfaces[:, k] * d, lw=1.2, label=name)
+    ax.set_ylabel("surfaces\n(deg)", fontsize=8)
+    ax.set_xlabel("time (s)")
+    ax.legend(fontsize=7, loc="best", ncol=3)
+    ax.grid(alpha=0.3)
+    if title:
+        axs[0, 0].set_title(title, fontsize=9)
+    return fig

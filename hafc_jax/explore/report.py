@@ -1,0 +1,496 @@
+"""``hafc report``: a results file as one self-contained interactive HTML page (Bokeh).
+
+The page needs no network: Bokeh's JavaScript is inlined (``bokeh.resources.INLINE``) and the
+data travel in the page as binary arrays (float64 kept, so a value shown equals the file's).
+
+Sweep files (analysed or not): a map of any per-combination quantity (each metric and analysis
+field, one per rate axis where it has one) over two chosen grid dimensions, the others sliced
+by selectors; hover shows the combination and its value; the best cell of the slice (lowest, or
+highest for a margin) under an adjustable requirement on another quantity is starred; a click
+on a cell shows its combination number, every quantity there, and its time histories where the
+file stores them (else the ``hafc simulate`` command that runs it). The map is recomputed in the
+browser from the flat per-combination arrays by one JavaScript function (``_MAP_JS``), run when
+the page is ready and on every change, so the page and its first view come from the same code.
+
+Tune files: the search paths over the objective map (where the file has one), the best point,
+the objective and each constrained quantity per iteration with its limit.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from hafc_jax.sweep.spec import DEFAULT_DELAY_MARGIN_S  # the requirement's first limit
+
+from .table import table_of
+
+MAX_HISTORY_SAMPLES = 200  # per combination and series
+MIN_HISTORY_SAMPLES = 50  # fewer than this a history is not worth drawing
+MAX_HISTORY_VALUES = 400_000  # numbers of histories a page holds (float64: 3.2 MB, 4.3 in base64)
+PALETTE = "Viridis256"
+
+# The map, recomputed from the flat arrays. Arguments: see _sweep_layout (CustomJS args).
+_MAP_JS = r"""
+const F = flat.data, N = F.combination.length;
+const m = metric.value, xd = xdim.value, yd = ydim.value === xd ? "(none)" : ydim.value;
+const fixed = {};
+for (const d of dims) {
+  const s = slicers[d];
+  s.disabled = (d === xd || d === yd);
+  fixed[d] = labels[d].indexOf(s.value);
+}
+const req = reqfield.value, lim = Number(reqlim.value);
+let sense = bestsense.value;
+if (cb_obj === metric) {
+  sense = (m.includes("margin") || m.includes("stable")) ? "max" : "min";
+  bestsense.value = sense;
+}
+const x = [], y = [], v = [], cv = [], comb = [], xl = [], yl = [];
+let best = -1, bestv = NaN;
+for (let c = 0; c < N; c++) {
+  let keep = true;
+  for (const d of dims) {
+    if (d === xd || d === yd) continue;
+    if (F["idx:" + d][c] !== fixed[d]) { keep = false; break; }
+  }
+  if (!keep) continue;
+  const val = F[m][c];
+  const ix = F["idx:" + xd][c], iy = yd === "(none)" ? 0 : F["idx:" + yd][c];
+  x.push(ix); y.push(iy); v.push(val); comb.push(c);
+  xl.push(labels[xd][ix]); yl.push(yd === "(none)" ? "" : labels[yd][iy]);
+  const ok = F.done[c] === 1 && F.status[c] === 0 && Number.isFinite(val)
+    && (req === "(none)" || F[req][c] >= lim);
+  if (ok && (best < 0 || (sense === "min" ? val < bestv : val > bestv))) { best = c; bestv = val; }
+}
+// log colour where asked and where some value is > 0 (a value <= 0 is then grey, NaN)
+const uselog = logcolor.active.length > 0 && v.some((a) => a > 0);
+for (const a of v) cv.push(uselog ? (a > 0 ? Math.log10(a) : NaN) : a);
+cells.data = {x: x, y: y, v: v, cv: cv, combination: comb, xl: xl, yl: yl};
+cells.selected.indices = [];
+const fin = cv.filter(Number.isFinite);
+mapper.low = fin.length ? Math.min(...fin) : 0;
+mapper.high = fin.length ? Math.max(...fin) : 1;
+if (mapper.high === mapper.low) mapper.high = mapper.low + 1;
+colorbar.title = (uselog ? "log10 " : "") + m;
+const bi = comb.indexOf(best);
+star.data = bi < 0 ? {x: [], y: [], combination: []}
+  : {x: [x[bi]], y: [y[bi]], combination: [best]};
+const nx = labels[xd].length, ny = yd === "(none)" ? 1 : labels[yd].length;
+fig.x_range.start = -0.5; fig.x_range.end = nx - 0.5;
+fig.y_range.start = -0.5; fig.y_range.end = ny - 0.5;
+const ticks = (n, lab) => {
+  const step = Math.max(1, Math.ceil(n / 8)), t = [], o = new Map();
+  for (let i = 0; i < n; i += step) { t.push(i); o.set(i, lab[i]); }
+  return [t, o];
+};
+const [tx, ox] = ticks(nx, labels[xd]);
+xaxis.ticker.ticks = tx; xaxis.major_label_overrides = ox;
+xaxis.axis_label = xd;
+const [ty, oy] = yd === "(none)" ? [[0], new Map([[0, ""]])] : ticks(ny, labels[yd]);
+yaxis.ticker.ticks = ty; yaxis.major_label_overrides = oy;
+yaxis.axis_label = yd === "(none)" ? "" : yd;
+fig.title.text = m + " over " + xd + (yd === "(none)" ? "" : " x " + yd)
+  + (best < 0 ? "  (no cell meets the requirement)"
+     : "  (star: best, combination " + best + ", " + sense + " " + bestv.toPrecision(4) + ")");
+"""
+
+# A clicked cell: its combination, every quantity there, its histories or the command.
+_CELL_JS = r"""
+const i = cells.selected.indices;
+if (!i.length) return;
+const c = cells.data.combination[i[0]];
+const F = flat.data;
+let rows = "";
+for (const k of names) {
+  const val = F[k][c];
+  const shown = Number.isInteger(val) ? String(val)
+    : (Number.isFinite(val) ? Number(val).toPrecision(6) : String(val));
+  rows += `<tr><td>${k}</td><td class="v" data-name="${k}" data-v="${String(val)}">`
+    + `${shown}</td></tr>`;
+}
+let cmd = command_head;
+for (const a of axes) cmd += ` --set ${a}=${String(F["param:" + a][c])}`;
+info.text = `<div class="cell" data-combination="${c}"><b>combination ${c}</b>`
+  + ` (done ${F.done[c]}, status ${F.status[c]})<br><code>${cmd}</code>`
+  + `<table>${rows}</table></div>`;
+if (T > 0) {
+  const H = hist.data, out = {t: times};
+  for (const k of series) out[k] = H[k].slice(c * T, (c + 1) * T);
+  hsel.data = out;
+  for (const f of hfigs) f.title.text = f.title.text.split(":")[0] + ": combination " + c;
+}
+"""
+
+
+def _labels(values) -> list[str]:
+    out = []
+    for v in np.asarray(values).tolist():
+        out.append(f"{v:.4g}" if isinstance(v, float) else str(v))
+    return out
+
+
+def _grid_labels(ds, grid_dims: list[str]) -> tuple[dict[str, list[str]], list[str]]:
+    """Each grid dimension's tick labels (a zip group's as ``a=.., b=..``) and the run
+    parameters behind the dimensions (the axes, zip members included)."""
+    labels, axes = {}, []
+    for d in grid_dims:
+        members = [a for a in ds.coords if ds[a].dims == (d,) and a != d]
+        if d.startswith("zip_") and members:
+            vals = [_labels(ds[a].values) for a in members]
+            labels[d] = [
+                ", ".join(f"{a}={v[i]}" for a, v in zip(members, vals, strict=True))
+                for i in range(ds.sizes[d])
+            ]
+            axes += members
+        else:
+            labels[d] = _labels(ds[d].values)
+            axes.append(d)
+    return labels, axes
+
+
+def _flat_arrays(ds, grid_dims: list[str], axes: list[str]) -> tuple[dict, list[str]]:
+    """The page's data: one array per combination for the numbering, done, status, grid
+    positions (``idx:<dim>``), run parameters (``param:<axis>``) and every quantity (the CSV
+    table's columns, ``table.table_of``)."""
+    cols = table_of(ds)
+    n = len(cols["combination"])
+    names = [k for k in cols if k not in ("combination", "done", *axes)]
+    flat = {"combination": cols["combination"], "done": cols["done"].astype(np.int32)}
+    status = cols.get("status", np.zeros(n))
+    flat["status"] = np.nan_to_num(status, nan=-1).astype(np.int32)
+    sizes = [ds.sizes[d] for d in grid_dims]
+    for d, i in zip(grid_dims, np.unravel_index(np.arange(n), sizes), strict=True):
+        flat[f"idx:{d}"] = i.astype(np.int32)
+    for a in axes:
+        flat[f"param:{a}"] = np.asarray(cols[a], np.float64)
+    flat.update({k: cols[k] for k in names})
+    return flat, names
+
+
+def _controls(names: list[str], grid_dims: list[str], labels: dict[str, list[str]]) -> dict:
+    from bokeh.models import CheckboxGroup, NumericInput, Select
+
+    first = next((k for k in ("ise:q", "ise") if k in names), names[0])
+    margin = "plant_delay_margin_s:q" if "plant_delay_margin_s:q" in names else "(none)"
+    y0 = grid_dims[1] if len(grid_dims) > 1 else "(none)"
+    return {
+        "metric": Select(title="quantity", value=first, options=names, name="metric", width=220),
+        "xdim": Select(title="x", value=grid_dims[0], options=grid_dims, name="xdim", width=130),
+        "ydim": Select(title="y", value=y0, options=[*grid_dims, "(none)"], name="ydim", width=130),
+        "slicers": {
+            d: Select(title=f"{d} at", value=labels[d][0], options=labels[d], name=f"slice:{d}")
+            for d in grid_dims
+        },
+        "reqfield": Select(
+            title="requirement: at least", value=margin, options=["(none)", *names],
+            name="reqfield", width=220,
+        ),
+        "reqlim": NumericInput(
+            title="limit", value=DEFAULT_DELAY_MARGIN_S if margin != "(none)" else 0.0,
+            mode="float", name="reqlim", width=100,
+        ),
+        "bestsense": Select(
+            title="best", value="min", options=["min", "max"], name="bestsense", width=80
+        ),
+        "logcolor": CheckboxGroup(labels=["log colour"], active=[0], name="logcolor"),
+    }  # fmt: skip
+
+
+def _map_figure(first: str) -> dict:
+    from bokeh.models import (
+        ColorBar,
+        ColumnDataSource,
+        FixedTicker,
+        HoverTool,
+        LinearColorMapper,
+        Range1d,
+        TapTool,
+    )
+    from bokeh.plotting import figure
+
+    cells = ColumnDataSource(
+        {"x": [], "y": [], "v": [], "cv": [], "combination": [], "xl": [], "yl": []},
+        name="cells",
+    )
+    star = ColumnDataSource({"x": [], "y": [], "combination": []}, name="star")
+    mapper = LinearColorMapper(palette=PALETTE, low=0, high=1, nan_color="#d0d0d0")
+    fig = figure(
+        width=620, height=520, x_range=Range1d(-0.5, 0.5), y_range=Range1d(-0.5, 0.5),
+        tools="tap,pan,wheel_zoom,reset,save", name="map", toolbar_location="above",
+    )  # fmt: skip
+    fig.xaxis[0].ticker = FixedTicker(ticks=[])
+    fig.yaxis[0].ticker = FixedTicker(ticks=[])
+    fig.grid.visible = False
+    rects = fig.rect(
+        "x", "y", 1, 1, source=cells, line_color=None,
+        fill_color={"field": "cv", "transform": mapper},
+        nonselection_fill_alpha=0.75, selection_line_color="black", selection_line_width=2,
+    )  # fmt: skip
+    fig.scatter("x", "y", source=star, marker="star", size=22, fill_color="red", line_color="white")
+    fig.select_one(TapTool).renderers = [rects]
+    tips = [("combination", "@combination"), ("x", "@xl"), ("y", "@yl"), ("value", "@v{%.5g}")]
+    fig.add_tools(HoverTool(renderers=[rects], tooltips=tips, formatters={"@v": "printf"}))
+    colorbar = ColorBar(color_mapper=mapper, title=first)
+    fig.add_layout(colorbar, "right")
+    return {"fig": fig, "cells": cells, "star": star, "mapper": mapper, "colorbar": colorbar}
+
+
+_HISTORY_PANELS = (("rates, rad/s", ("omega", "omega_ref")), ("surfaces, rad", ("surfaces",)))
+_COLOURS = ("#1f77b4", "#d62728", "#2ca02c")
+
+
+def _history_figures(series: list[str], hsel, T: int) -> list:
+    """One figure per panel of ``_HISTORY_PANELS`` (rates and their references; surfaces)."""
+    from bokeh.plotting import figure
+
+    figs = []
+    for title, fields in _HISTORY_PANELS:
+        mine = [k for k in series if k.split(":")[0] in fields]
+        if not mine:
+            continue
+        f = figure(width=620, height=240, title=f"{title}: click a cell", x_axis_label="time, s",
+                   y_axis_label=title.split(", ")[1], name=f"history:{fields[0]}")  # fmt: skip
+        for k in mine:
+            col = _COLOURS[
+                ["p", "q", "r", "aileron", "elevator", "rudder"].index(k.split(":")[1]) % 3
+            ]
+            dash = "dashed" if k.startswith("omega_ref") else "solid"
+            f.line("t", k, source=hsel, color=col, legend_label=k, line_dash=dash)
+        f.legend.click_policy = "hide"
+        f.legend.label_text_font_size = "8pt"
+        figs.append(f)
+    return figs if T > 0 else []
+
+
+def _sweep_layout(path: Path):
+    from bokeh.layouts import column, row
+    from bokeh.models import ColumnDataSource, CustomJS, Div
+
+    from .dataset import open_sweep
+
+    ds = open_sweep(path)
+    grid_dims = list(ds["done"].dims)
+    labels, axes = _grid_labels(ds, grid_dims)
+    flat, names = _flat_arrays(ds, grid_dims, axes)
+    if not names:
+        raise ValueError(f"{path} has no per-combination quantity to draw")
+    flat_src = ColumnDataSource(flat, name="flat")
+    ctl = _controls(names, grid_dims, labels)
+    mp = _map_figure(ctl["metric"].value)
+    hist_cols, times = _histories(ds, len(flat["combination"]))
+    T = len(times)
+    series = list(hist_cols)
+    hsel = ColumnDataSource({"t": [], **{k: [] for k in series}}, name="hsel")
+    hfigs = _history_figures(series, hsel, T)
+    info = Div(text="<i>click a cell: its combination and values</i>", name="info", width=420,
+               height=520, styles={"overflow-y": "auto"})  # fmt: skip
+    fig = mp["fig"]
+    redraw = CustomJS(
+        args=dict(flat=flat_src, labels=labels, dims=grid_dims, xaxis=fig.xaxis[0],
+                  yaxis=fig.yaxis[0], **ctl, **mp),
+        code=_MAP_JS,
+    )  # fmt: skip
+    for k in ("metric", "xdim", "ydim", "reqfield", "bestsense", "reqlim"):
+        ctl[k].js_on_change("value", redraw)
+    for s in ctl["slicers"].values():
+        s.js_on_change("value", redraw)
+    ctl["logcolor"].js_on_change("active", redraw)
+    mp["cells"].selected.js_on_change("indices", CustomJS(
+        args=dict(cells=mp["cells"], flat=flat_src, names=names, axes=axes, info=info,
+                  command_head=_simulate_command(ds), hist=ColumnDataSource(hist_cols), hsel=hsel,
+                  series=series, T=T, times=times.tolist(), hfigs=hfigs),
+        code=_CELL_JS,
+    ))  # fmt: skip
+    done = int(flat["done"].sum())
+    omitted = (
+        " The file's histories are too many to embed in a small page; `hafc plot FILE --kind "
+        "time --select axis=value` draws a combination's."
+        if "history_omega" in ds and T == 0
+        else ""
+    )
+    title = Div(text=f"<h2>{ds.attrs.get('name', path.name)}</h2><p>{path.name}: {done} of "
+                f"{len(flat['done'])} combinations done; grid "
+                f"{' x '.join(f'{d} ({ds.sizes[d]})' for d in grid_dims)}. "
+                f"{ds.attrs.get('description', '')}{omitted}</p>")  # fmt: skip
+    controls = row(*(ctl[k] for k in ("metric", "xdim", "ydim", "reqfield", "reqlim",
+                                      "bestsense", "logcolor")))  # fmt: skip
+    layout = column(title, controls, row(*ctl["slicers"].values()), row(fig, info), *hfigs)
+    return layout, redraw
+
+
+def _simulate_command(ds) -> str:
+    """``hafc simulate`` of the sweep's base config with its overrides (the page adds the
+    combination's own parameters)."""
+    config_path = str(ds.attrs.get("config_path") or "CONFIG.toml")
+    overrides = json.loads(ds.attrs.get("spec_json", "{}")).get("overrides", {}) or {}
+    sets = "".join(f" --set {k}={json.dumps(v)}" for k, v in overrides.items())
+    return f"hafc simulate {config_path}{sets}"
+
+
+def _histories(ds, n: int) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The rate, reference and surface histories as columns of length n*T (combination-major)
+    and their times (T,): thinned to at most MAX_HISTORY_SAMPLES samples, and further so that
+    the page holds at most MAX_HISTORY_VALUES numbers (a large sweep's page stays small); none
+    where even MIN_HISTORY_SAMPLES would not fit (the page then gives the command instead)."""
+    fields = [f for f in ("omega", "omega_ref", "surfaces") if f"history_{f}" in ds]
+    if not fields:
+        return {}, np.zeros(0)
+    t = np.asarray(ds["time"].values, np.float64)
+    most = min(MAX_HISTORY_SAMPLES, MAX_HISTORY_VALUES // (n * 3 * len(fields)))
+    if most < MIN_HISTORY_SAMPLES:
+        return {}, np.zeros(0)
+    step = max(1, int(np.ceil(len(t) / most)))
+    t = t[::step]
+    grid = list(ds["done"].dims)
+    cols = {}
+    for field in fields:
+        dim, comps = _HISTORY_COMPONENTS[field]
+        v = ds[f"history_{field}"].isel(time=slice(None, None, step))
+        v = np.asarray(v.transpose(*grid, "time", dim).values, np.float64)
+        v = v.reshape(n * len(t), len(comps))
+        for k, cname in enumerate(comps):
+            cols[f"{field}:{cname}"] = v[:, k]
+    return cols, t
+
+
+_HISTORY_COMPONENTS = {
+    "omega": ("rate", ("p", "q", "r")),
+    "omega_ref": ("rate", ("p", "q", "r")),
+    "surfaces": ("surface", ("aileron", "elevator", "rudder")),
+}
+
+
+def _tune_layout(path: Path):
+    from bokeh.layouts import column, row
+    from bokeh.models import ColorBar, ColumnDataSource, Div, HoverTool, LinearColorMapper, Span
+    from bokeh.plotting import figure
+
+    from .dataset import open_tune
+
+    ds = open_tune(path)
+    names = [str(x) for x in ds["parameter"].values]
+    best = json.loads(ds.attrs["best"]) if "best" in ds.attrs else None
+    figs = []
+    if len(names) >= 2:
+        m = figure(
+            width=560,
+            height=480,
+            title="search paths (start: square; best: star)",
+            x_axis_label=names[0],
+            y_axis_label=names[1],
+            name="paths",
+        )
+        if "map_objective" in ds:
+            z = np.log10(np.maximum(ds["map_objective"].values, 1e-300)).T
+            xs, ys = ds["map_x"].values, ds["map_y"].values
+            mapper = LinearColorMapper(
+                palette=PALETTE, low=float(np.nanmin(z)), high=float(np.nanmax(z))
+            )
+            dx, dy = xs[-1] - xs[0], ys[-1] - ys[0]
+            m.image(image=[z], x=xs[0], y=ys[0], dw=dx, dh=dy, color_mapper=mapper)
+            m.add_layout(ColorBar(color_mapper=mapper, title="log10 J"), "right")
+            if "map_feasible" in ds:
+                feas = ds["map_feasible"].values.T.astype(float)
+                m.contour(xs, ys, feas, levels=[0.5], line_color="white", line_width=2)
+        x = ds["x"].values
+        for k in range(ds.sizes["start"]):
+            src = ColumnDataSource(
+                {
+                    "x": x[:, k, 0],
+                    "y": x[:, k, 1],
+                    "iteration": np.arange(ds.sizes["iteration"]),
+                    "objective": ds["objective"].values[:, k],
+                }
+            )
+            m.line("x", "y", source=src, color="white" if "map_objective" in ds else "black")
+            r = m.scatter("x", "y", source=src, size=5, color="orange")
+            m.add_tools(
+                HoverTool(
+                    renderers=[r],
+                    tooltips=[
+                        ("start", str(k)),
+                        ("iteration", "@iteration"),
+                        ("J", "@objective{%.5g}"),
+                    ],
+                    formatters={"@objective": "printf"},
+                )
+            )
+            m.scatter([x[0, k, 0]], [x[0, k, 1]], marker="square", size=9, color="orange")
+        if best:
+            bx = x[best["iteration"], best["start"]]
+            m.scatter([bx[0]], [bx[1]], marker="star", size=22, color="red")
+        figs.append(m)
+    side = []
+    it = np.arange(ds.sizes["iteration"])
+    j = figure(
+        width=480,
+        height=220,
+        title="objective per iteration",
+        y_axis_type="log",
+        x_axis_label="iteration",
+        name="objective",
+    )
+    for k in range(ds.sizes["start"]):
+        j.line(it, ds["objective"].values[:, k])
+    side.append(j)
+    limits = json.loads(ds.attrs["limits"])
+    from hafc_jax.tuning.spec import CONSTRAINTS
+
+    qn = list(ds["quantity"].values)
+    used = (json.loads(ds.attrs.get("verify", "{}")) or {}).get("limits", {})
+    for cname, lim in zip(ds["constraint"].values, limits, strict=False):
+        q = CONSTRAINTS.get(str(cname), (str(cname),))[0]  # the constrained quantity
+        if q not in qn:
+            continue
+        now = float(used.get(str(cname), lim))
+        extra = f", {now:.4g} in use after verification" if now != lim else ""
+        f = figure(
+            width=480,
+            height=200,
+            title=f"{q} per iteration (limit {lim:g}{extra})",
+            x_axis_label="iteration",
+            name=f"constraint:{cname}",
+        )
+        for k in range(ds.sizes["start"]):
+            f.line(it, ds["quantities"].values[:, k, qn.index(q)])
+        f.add_layout(Span(location=float(lim), dimension="width", line_dash="dashed"))
+        if now != lim:
+            f.add_layout(Span(location=now, dimension="width", line_dash="dotted",
+                              line_color="red"))  # fmt: skip
+        side.append(f)
+    text = f"<h2>tune: {ds.attrs.get('name', path.name)}</h2><p>{path.name}; parameters "
+    text += ", ".join(names) + ". "
+    if best:
+        text += "best: " + ", ".join(f"{k} = {v:.5g}" for k, v in best.get("params", {}).items())
+        text += f"; J = {best.get('objective', float('nan')):.5g}"
+    text += "</p>"
+    return column(Div(text=text), row(*figs, column(*side))), None
+
+
+def write_report(path: str | Path, out: str | Path | None = None) -> Path:
+    """Write the report of the sweep or tune file ``path`` to ``out`` (default: beside it,
+    ``<stem>_report.html``) and return its path."""
+    from bokeh.document import Document
+    from bokeh.embed import file_html
+    from bokeh.resources import INLINE
+
+    from hafc_jax.io.tune_store import is_tune_file
+
+    path = Path(path)
+    out = Path(out) if out is not None else path.with_name(f"{path.stem}_report.html")
+    if is_tune_file(path):
+        layout, ready = _tune_layout(path)
+    else:
+        layout, ready = _sweep_layout(path)
+    doc = Document()
+    doc.add_root(layout)
+    if ready is not None:
+        doc.js_on_event("document_ready", ready)
+    html = file_html(doc, INLINE, title=f"hafc report: {path.name}")
+    tmp = out.with_name(out.name + ".partial")
+    tmp.write_text(html, encoding="utf-8")
+    tmp.replace(out)
+    return out
