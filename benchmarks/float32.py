@@ -48,7 +48,7 @@ def child(out: str, law: str, batch: int, duration: float, repeats: int) -> None
     leaves["mu"] = jnp.asarray(np.where(np.arange(batch) % 2 == 0, 0.0, 0.1), base.mu.dtype)
     params = RunParams(**leaves)
     args = inputs(config, params)
-    fn = compiled_batch(config, devices=jax.local_devices()[:1])
+    fn = compiled_batch(config)  # one call on the whole batch
     exe = fn.lower(*args[:2], params, args[2]).compile()
     cpu, wall = [], []
     for _ in range(repeats):

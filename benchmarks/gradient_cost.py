@@ -70,7 +70,8 @@ def measure(T, n):
         fn = gradient_function(s, ("gamma", "mu"), ("log", "linear"), ("objective",),
                                Objective(), mode, True)  # fmt: skip
         out[f"{key}_s"] = _timed(lambda fn=fn: fn(x, run, tables, vectors, cn)) / n
-        out[f"{key}_bytes"] = _memory(fn, x, run, tables, vectors, cn) / n
+        # the compiled chunk of n rows (ChunkedGradient.program: shared arguments first)
+        out[f"{key}_bytes"] = _memory(fn.program, tables, vectors, x, run, cn) / n
         out[f"{key}_over_run"] = out[f"{key}_s"] / out["run_s"]
     return out
 

@@ -81,8 +81,9 @@ from hafc_jax.closed_loop import (  # noqa: E402
     default_params,
     inputs,
     load_config,
+    simulate_batch,
 )
-from hafc_jax.closed_loop._devices import batch_devices  # noqa: E402
+from hafc_jax.closed_loop._devices import batch_devices, chunk_rows, pad_rows  # noqa: E402
 
 hafc_jax.enable_x64()  # float64 unless HAFC_JAX_X64=0
 
@@ -215,24 +216,27 @@ def bench(config, batches, repeats, single_runs, port_budget_s) -> tuple[list[di
         )
     print(f"  NumPy per-combination: one run {t_single:.2f} s ({steps} steps)", flush=True)
     rows, extra = [], {}
-    all_devices = batch_devices()
+    devices = batch_devices()
     for n in batches:
-        # a batch that does not split evenly runs on one device (simulate_batch would pad it)
-        devices = all_devices if n % len(all_devices) == 0 else all_devices[:1]
-        fn = compiled_batch(config, devices)
         params = batch_params(config, n)
         args = inputs(config, params)  # tables, vector leaves, the trims (host side)
+        # simulate_batch's compiled chunk (closed_loop/_devices.py: 8 or 64 rows, one program
+        # per device), lowered and compiled on its own for the timing and the flop count
+        k = chunk_rows(n, len(devices))
+        chunk = jax.tree_util.tree_map(lambda x, k=k: pad_rows(x, max(k, len(x)))[:k],
+                                       (params, args[2]))  # fmt: skip
         t0 = time.perf_counter()
-        lowered = fn.lower(*args[:2], params, args[2])
+        lowered = compiled_batch(config).lower(*args[:2], *chunk)
         t_lower = time.perf_counter() - t0
         t0 = time.perf_counter()
         exe = lowered.compile()
         t_compile = time.perf_counter() - t0
         if n == batches[0] or n == max(batches):
-            extra[f"run_flops_counted_B{n}"] = _flops(exe)
+            flops = _flops(exe)  # one chunk's; the batch is ceil(n / k) of them
+            extra[f"run_flops_counted_B{n}"] = None if flops is None else flops * -(-n // k)
 
-        def run_engine(exe=exe, params=params, args=args):
-            return jax.block_until_ready(exe(*args[:2], params, args[2]))
+        def run_engine(params=params):  # simulate_batch's path (compiled at the first call)
+            return jax.block_until_ready(simulate_batch(config, params))
 
         run_engine()  # first call: buffers and threads
         t_eng, eng_times, traj = _median_time(run_engine, repeats)

@@ -21,7 +21,6 @@ HERE = Path(__file__).resolve().parent
 # (script, what it measures); step_profile needs the optional profiler converter (xprof) and is
 # run by hand; gradient_cost has no quick mode (its full run only, skipped by --quick)
 SCRIPTS = (
-    ("step_changes", "the GTM step with and without each optimisation"),
     ("gtm_throughput", "GTM hybrid RLS: engine vs NumPy ports, flatness, flops vs GEMM peak"),
     ("device_scaling", "1 vs 2 devices, bitwise equality"),
     ("margins_speed", "batched margins vs python-control"),
@@ -30,12 +29,14 @@ SCRIPTS = (
     ("gradient_cost", "gradient cost over forward cost, memory per point"),
     ("tuning_study", "hafc tune vs a brute-force grid"),
     ("cluster_scaling", "Dask sweep scaling"),
+    ("cluster_faults", "10^5 combinations on local:2, two worker kills: RSS, bitwise equality"),
+    ("report_load", "hafc report: page size and load time in headless Chromium"),
 )
 NO_QUICK = ("gradient_cost",)
 # scripts that write results: in quick mode their --out goes to a temporary folder, so that a
-# smoke run never overwrites the committed results (step_changes and float32 write none then)
+# smoke run never overwrites the committed results (float32 writes none then)
 WRITES = ("gtm_throughput", "device_scaling", "margins_speed", "sweep_throughput",
-          "tuning_study", "cluster_scaling")  # fmt: skip
+          "tuning_study", "cluster_scaling", "cluster_faults", "report_load")  # fmt: skip
 
 
 def main(argv=None) -> int:

@@ -112,7 +112,7 @@ def main(argv=None) -> int:
     leaves["gamma"] = jnp.asarray(np.logspace(0.0, np.log10(3e3), a.batch))
     params = RunParams(**leaves)
     args = inputs(config, params)
-    fn = compiled_batch(config, devices=jax.local_devices()[:1])
+    fn = compiled_batch(config)  # one call on the whole batch
     exe = fn.lower(*args[:2], params, args[2]).compile()
     jax.block_until_ready(exe(*args[:2], params, args[2]))
     with tempfile.TemporaryDirectory() as tmp:
