@@ -56,7 +56,11 @@ def batch_params(config, n: int):
 
     base = default_params(config)
     leaves = {k: jnp.full((n,), v, dtype=v.dtype) for k, v in base._asdict().items()}
-    leaves["gamma"] = jnp.asarray(np.logspace(0.0, 4.0, N_MAX)[:n])
+    leaves.update(
+        dict.fromkeys(
+            ("gamma_p", "gamma_q", "gamma_r"), jnp.asarray(np.logspace(0.0, 4.0, N_MAX)[:n])
+        )
+    )
     leaves["r"] = jnp.asarray(np.logspace(3.0, -1.0, N_MAX)[:n])
     return type(base)(**leaves)
 

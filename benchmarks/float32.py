@@ -44,8 +44,18 @@ def child(out: str, law: str, batch: int, duration: float, repeats: int) -> None
     config = load_config(CONFIG, overrides={"duration_s": duration, **LAWS[law]})
     base = default_params(config)
     leaves = {k: jnp.full((batch,), v, dtype=v.dtype) for k, v in base._asdict().items()}
-    leaves["gamma"] = jnp.asarray(np.logspace(0.0, np.log10(3e3), batch), dtype=base.gamma.dtype)
-    leaves["mu"] = jnp.asarray(np.where(np.arange(batch) % 2 == 0, 0.0, 0.1), base.mu.dtype)
+    leaves.update(
+        dict.fromkeys(
+            ("gamma_p", "gamma_q", "gamma_r"),
+            jnp.asarray(np.logspace(0.0, np.log10(3e3), batch), dtype=base.gamma_q.dtype),
+        )
+    )
+    leaves.update(
+        dict.fromkeys(
+            ("mu_p", "mu_q", "mu_r"),
+            jnp.asarray(np.where(np.arange(batch) % 2 == 0, 0.0, 0.1), base.mu_q.dtype),
+        )
+    )
     params = RunParams(**leaves)
     args = inputs(config, params)
     fn = compiled_batch(config)  # one call on the whole batch

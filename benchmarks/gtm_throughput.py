@@ -119,7 +119,7 @@ def batch_params(config, n: int) -> RunParams:
     lam = np.where(i % 3 == 0, 0.0, 1.0)
     leaves = {k: jnp.full((n,), v, dtype=v.dtype) for k, v in base._asdict().items()}
     leaves.update(gamma=jnp.asarray(gamma), r=jnp.asarray(r), mu=jnp.asarray(mu))
-    leaves["lam"] = jnp.asarray(lam)
+    leaves.update(dict.fromkeys(("lam_p", "lam_q", "lam_r"), jnp.asarray(lam)))
     return RunParams(**leaves)
 
 

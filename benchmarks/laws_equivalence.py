@@ -52,13 +52,14 @@ def _flat(tree, prefix=""):
 
 def run_case(case: str) -> dict:
     import hafc_jax
-    from hafc_jax.closed_loop import default_params, load_config, simulate_batch
+    from hafc_jax.closed_loop import default_params, expand_axis_groups, load_config, simulate_batch
 
     hafc_jax.enable_x64()
     path, keys, learning = CASES[case]
     config = load_config(path, {"duration_s": 2.0, **keys}, parse_strings=False)
     n = len(GAMMAS)
     overrides = {k: np.broadcast_to(np.asarray(v, float), (n,)) for k, v in learning.items()}
+    overrides = expand_axis_groups(overrides)  # gamma -> gamma_p, gamma_q, gamma_r (per axis)
     base = default_params(config)
     params = base._replace(
         **{f: np.broadcast_to(np.asarray(getattr(base, f)), (n,)) for f in base._fields},

@@ -268,8 +268,10 @@ def vector_field(m: PortModel, z, command, A, B, gamma, mu, in_window):
     # direct law (15) with e-modification
     if m.direct:
         norm = np.sqrt(np.sum(ePb**2, -1))
-        g = gamma[..., None, None]
-        dW = -g * (beta_d[..., :, None] * ePb[..., None, :] + (mu * norm)[..., None, None] * W)
+        g = gamma[..., None, :]  # (..., 1, 3): each axis' column its own rate
+        dW = -g * (
+            beta_d[..., :, None] * ePb[..., None, :] + (mu * norm[..., None])[..., None, :] * W
+        )
         dW = dW.reshape(batch + (N_BASIS * 3,))
     else:
         dW = np.zeros(batch + (N_BASIS * 3,))
@@ -296,8 +298,13 @@ def _as_batch(params: Any, batch_shape: tuple[int, ...]) -> dict[str, np.ndarray
     """LearningParams (or a mapping) -> float arrays of ``batch_shape``; refuse unsupported."""
     get = params._asdict() if hasattr(params, "_asdict") else dict(params)
     out = {}
-    for k in ("gamma", "mu", "doublet_amplitude", "damage_case", "delay_s", "gyro_noise_std"):
+    for k in ("doublet_amplitude", "damage_case", "delay_s", "gyro_noise_std"):
         out[k] = np.broadcast_to(np.asarray(get[k], dtype=np.float64), batch_shape)
+    for k in ("gamma", "mu"):  # per axis: (..., 3)
+        cols = [
+            np.broadcast_to(np.asarray(get[f"{k}_{a}"], np.float64), batch_shape) for a in "pqr"
+        ]
+        out[k] = np.stack(cols, -1)
     if np.any(out["delay_s"] != 0) or np.any(out["gyro_noise_std"] != 0):
         raise UnsupportedConfig("NumPy port: delay_s and gyro_noise_std must be 0")
     return out
@@ -409,7 +416,8 @@ def simulate_single(model: PortModel, params: Any) -> dict[str, np.ndarray]:
 
 def simulate_vectorised(model: PortModel, params: Any) -> dict[str, np.ndarray]:
     """A batch (every param leaf of shape (B,)): the same step on a leading batch axis."""
-    n = np.shape(np.asarray(params.gamma if hasattr(params, "gamma") else params["gamma"]))
+    get = params._asdict() if hasattr(params, "_asdict") else dict(params)
+    n = np.shape(np.asarray(get["gamma_q"]))
     if len(n) != 1:
         raise ValueError("simulate_vectorised wants params with one leading batch axis")
     return _run(model, _as_batch(params, n), n)

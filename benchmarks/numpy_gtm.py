@@ -103,7 +103,8 @@ for _name, _n in (
 N_STATE = _o
 
 # run parameters that may vary over a batch (the rest must be the config's own)
-BATCHED = ("gamma", "mu", "lam", "eta", "r", "doublet_amplitude")
+PER_AXIS = ("gamma", "mu", "lam", "eta")  # (..., 3): one per axis (p, q, r)
+BATCHED = (*(f"{k}_{a}" for k in PER_AXIS for a in "pqr"), "r", "doublet_amplitude")
 
 
 class UnsupportedConfig(ValueError):
@@ -548,8 +549,9 @@ def vector_field(m: GTMPortModel, z, command, on: float, in_window: float, p):
     # direct law (15) with e-modification
     if m.direct:
         norm = _norm(ePb, -1)
-        g = p["gamma"][..., None, None]
-        dW = -g * (beta_d[..., :, None] * ePb[..., None, :] + (p["mu"] * norm)[..., None, None] * W)
+        g = p["gamma"][..., None, :]  # (..., 1, 3): each axis' column its own rate
+        mun = (p["mu"] * norm[..., None])[..., None, :]
+        dW = -g * (beta_d[..., :, None] * ePb[..., None, :] + mun * W)
     else:
         dW = np.zeros(W.shape)
 
@@ -631,6 +633,8 @@ def _as_batch(config, params: Any, batch_shape: tuple[int, ...]) -> dict[str, np
             "NumPy GTM port: only " + ", ".join(BATCHED) + " may differ from the config; "
             "these do: " + ", ".join(bad)
         )
+    for k in PER_AXIS:
+        out[k] = np.stack([out.pop(f"{k}_{a}") for a in "pqr"], -1)
     return out
 
 
@@ -779,8 +783,8 @@ def simulate_single(config, model: GTMPortModel, params: Any) -> dict[str, np.nd
 
 def simulate_vectorised(config, model: GTMPortModel, params: Any) -> dict[str, np.ndarray]:
     """A batch (every param leaf of shape (B,)): the same step on a leading batch axis."""
-    g = params.gamma if hasattr(params, "gamma") else params["gamma"]
-    n = np.shape(np.asarray(g))
+    get = params._asdict() if hasattr(params, "_asdict") else dict(params)
+    n = np.shape(np.asarray(get["gamma_q"]))
     if len(n) != 1:
         raise ValueError("simulate_vectorised wants params with one leading batch axis")
     return _run(model, _as_batch(config, params, n), n)

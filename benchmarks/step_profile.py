@@ -109,7 +109,11 @@ def main(argv=None) -> int:
     config = load_config(CONFIG, overrides={"duration_s": a.duration, **law})
     base = default_params(config)
     leaves = {k: jnp.full((a.batch,), v, dtype=v.dtype) for k, v in base._asdict().items()}
-    leaves["gamma"] = jnp.asarray(np.logspace(0.0, np.log10(3e3), a.batch))
+    leaves.update(
+        dict.fromkeys(
+            ("gamma_p", "gamma_q", "gamma_r"), jnp.asarray(np.logspace(0.0, np.log10(3e3), a.batch))
+        )
+    )
     params = RunParams(**leaves)
     args = inputs(config, params)
     fn = compiled_batch(config)  # one call on the whole batch

@@ -96,13 +96,13 @@ def batch_params(config, n: int) -> RunParams:
     """A spread of learning rates and e-modification weights (the rest the config's)."""
     base = default_params(config)
     if n == 1:
-        gamma, mu = np.array([config.gamma]), np.array([0.1])
+        gamma, mu = np.array([config.gamma[1]]), np.array([0.1])
     else:
         gamma = np.logspace(0.0, np.log10(3e3), n)
         mu = np.where(np.arange(n) % 2 == 0, 0.0, 0.1)
     leaves = {k: jnp.full((n,), v, dtype=v.dtype) for k, v in base._asdict().items()}
-    leaves["gamma"] = jnp.asarray(gamma)
-    leaves["mu"] = jnp.asarray(mu)
+    leaves.update(dict.fromkeys(("gamma_p", "gamma_q", "gamma_r"), jnp.asarray(gamma)))
+    leaves.update(dict.fromkeys(("mu_p", "mu_q", "mu_r"), jnp.asarray(mu)))
     return RunParams(**leaves)
 
 

@@ -32,7 +32,9 @@ SECTIONS = {
     "bounds": ("bound_rate", "bound_angle", "bound_speed_fraction", "bound_weight"),
     "metrics": ("hf_cutoff_factor", "pe_window_s"),
     # every law's learning parameters: the paper's, then those the laws declare (hafc_jax/laws)
-    "learning": tuple(f.name for f in names.RUN_FIELDS if f.group == "learning"),
+    # (a per-axis group by its stem: gamma sets gamma_p, gamma_q, gamma_r)
+    "learning": tuple(dict.fromkeys(names.GROUP_OF.get(f.name, f.name) for f in names.RUN_FIELDS
+                                    if f.group == "learning")),
 }  # fmt: skip
 
 # Keys that are not run parameters: (unit, what it is, allowed values beyond the type).
@@ -136,11 +138,15 @@ def rows() -> list[dict[str, str]]:
         for key in keys:
             f = fields[key]
             typ, choices = _type(f.annotation)
-            if key in names.FIELDS:
-                p = names.FIELDS[key]
+            if key in names.FIELDS or key in names.LEARNING_GROUPS:
+                p = names.field_of(key)
                 unit, what, allowed = p.unit, p.label, _RULES[p.rule]
                 if p.symbol not in (key, p.label):
                     what = f"{what} ({p.symbol})"
+                if key in names.LEARNING_GROUPS:
+                    members = ", ".join(names.AXIS_GROUPS[key])
+                    what = f"{what} per axis [p, q, r]: one number sets the three (also {members})"
+                    allowed = f"each {allowed}"
             elif key in OTHER:
                 unit, what, allowed = OTHER[key]
             else:
@@ -194,7 +200,7 @@ def render() -> str:
                 "| key | type | unit | default | allowed | what | run parameter | recompiles |",
                 "|---|---|---|---|---|---|---|---|",
             ]
-        run = "yes" if r["key"] in names.FIELDS else ""
+        run = "yes" if r["key"] in names.FIELDS or r["key"] in names.LEARNING_GROUPS else ""
         cells = [f"`{r['key']}`", r["type"], r["unit"], f"`{r['default']}`", r["allowed"],
                  r["what"], run, r["static"]]  # fmt: skip
         lines.append("| " + " | ".join(c.replace("|", "\\|") if c.count("\\|") == 0 else c

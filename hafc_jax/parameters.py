@@ -43,11 +43,13 @@ def _axes(stem: str, group: str, rule: str, unit: str, symbol: str, label: str) 
 
 
 RUN_FIELDS: tuple[Field, ...] = (
-    # learning rates (Eqs. (15), (17)-(18), (22)-(23))
-    Field("gamma", "learning", NONNEGATIVE, "", "Γ", "direct learning rate"),
-    Field("mu", "learning", NONNEGATIVE, "", "μ", "e-modification"),
-    Field("lam", "learning", NONNEGATIVE, "", "Λ", "Lyapunov indirect learning rate"),
-    Field("eta", "learning", NONNEGATIVE, "", "η", "indirect e-modification"),
+    # learning rates (Eqs. (15), (17)-(18), (22)-(23)), per axis: the direct weights' and the
+    # indirect estimates' column of each axis has its own (docs/controller.md, "Per-axis rates")
+    *_axes("gamma", "learning", NONNEGATIVE, "", "Γ", "direct learning rate"),
+    *_axes("mu", "learning", NONNEGATIVE, "", "μ", "e-modification"),
+    *_axes("lam", "learning", NONNEGATIVE, "", "Λ", "Lyapunov indirect learning rate"),
+    *_axes("eta", "learning", NONNEGATIVE, "", "η", "indirect e-modification"),
+    # one number: the RLS covariance belongs to the regressor Theta that the three axes share
     Field("r", "learning", NONNEGATIVE, "", "R", "normalisation / RLS initial covariance"),
     # the learning parameters that the laws beyond the paper bring (hafc_jax/laws/registry.py)
     *LAW_FIELDS,
@@ -89,7 +91,35 @@ FLOAT_FIELDS = tuple(f.name for f in RUN_FIELDS if not f.integer)
 # the fields that decide the plant's numbers (trim, linearisation) of a run
 CONDITION_FIELDS = ("eas_kt", "altitude_ft", "damage_case")
 # per-axis groups: a grid axis or --set key with the stem sets all three axes
-AXIS_GROUPS = {stem: tuple(f"{stem}_{a}" for a in AXES) for stem in ("kp", "ki", "ref_a")}
+LEARNING_GROUPS = ("gamma", "mu", "lam", "eta")
+AXIS_GROUPS = {
+    stem: tuple(f"{stem}_{a}" for a in AXES) for stem in (*LEARNING_GROUPS, "kp", "ki", "ref_a")
+}
+GROUP_OF = {member: stem for stem, group in AXIS_GROUPS.items() for member in group}
+
+
+def group_axes(axes) -> list[str]:
+    """Axis names with each run of a per-axis group's three members (in order) as its stem:
+    ``[gamma_p, gamma_q, gamma_r, mu]`` -> ``[gamma, mu]`` (the spec's ``gamma = [...]``)."""
+    axes, out, i = [str(a) for a in axes], [], 0
+    stem_of = {members: stem for stem, members in AXIS_GROUPS.items()}
+    while i < len(axes):
+        stem = stem_of.get(tuple(axes[i : i + 3]))
+        out.append(stem or axes[i])
+        i += 3 if stem else 1
+    return out
+
+
+def field_of(name: str) -> Field:
+    """The ``Field`` of a run parameter, or of a per-axis group's stem (``gamma``: the group's
+    rule, unit and symbol, with the label of its members less the axis)."""
+    if name in FIELDS:
+        return FIELDS[name]
+    if name in AXIS_GROUPS:
+        f = FIELDS[AXIS_GROUPS[name][0]]
+        label = f.label.removesuffix(" (p axis)")
+        return Field(name, f.group, f.rule, f.unit, f.symbol.removesuffix("_p"), label)
+    raise KeyError(name)
 
 
 # the analysis' persistent-excitation levels (Eqs. (29), (30), (62))
@@ -98,8 +128,9 @@ ANALYSIS_SYMBOLS = {"alpha0": "α0", "alpha1": "α1", "gamma_pe": "γ"}
 
 def symbol(name: str) -> str:
     """The paper's symbol of a run parameter or PE level (the name itself when there is none)."""
-    f = FIELDS.get(name)
-    return f.symbol if f else ANALYSIS_SYMBOLS.get(name, name)
+    if name in FIELDS or name in AXIS_GROUPS:
+        return field_of(name).symbol
+    return ANALYSIS_SYMBOLS.get(name, name)
 
 
 def rule_error(name: str, value) -> str | None:

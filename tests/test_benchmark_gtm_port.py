@@ -4,10 +4,11 @@ simulate_batch to 1e-9 relative on a short horizon of the hybrid RLS law on the 
 benchmarks/gtm_throughput.py's speed ratios compare like with like.
 
 configs/gtm_damaged_wing.toml with indirect = "rls", 1.5 s with the doublet at 0.3-0.9 s (the
-weights adapt), one batch of four combinations: no adaptation, two hybrid settings, and one that
-diverges (status and freeze time agree). One compiled function keeps the test short: the
-per-combination flavour is compared with rows of the batch (``simulate_batch`` rows equal
-``simulate`` on the GTM: tests/test_closed_loop_structure.py, tests/test_closed_loop_batch.py).
+weights adapt), one batch of six combinations: no adaptation, two hybrid settings, one that
+diverges (status and freeze time agree), two with per-axis rates (issue 19). One compiled
+function keeps the test short: the per-combination flavour is compared with rows of the batch
+(``simulate_batch`` rows equal ``simulate`` on the GTM: tests/test_closed_loop_structure.py,
+tests/test_closed_loop_batch.py).
 The port's aero build-up is also checked against the independent scipy reference of
 tests/test_aircraft_aero.py (RegularGridInterpolator straight from the vendored tables).
 """
@@ -43,8 +44,12 @@ SETS = [
     dict(gamma=1e2, r=10.0, mu=0.1),
     dict(gamma=1e3, r=1e3, doublet_amplitude=0.1),
     dict(gamma=1e3, r=100.0, doublet_amplitude=-3.0),  # leaves the bounds at 1.38 s
+    # per-axis rates (issue 19): each axis' column of W its own Gamma and mu
+    dict(gamma=(3e2, 1e3, 3e3), mu=(0.0, 0.1, 0.5), r=10.0),
+    dict(gamma=(1e3, 1e3, 0.0), r=10.0),  # no yaw adaptation
 ]
 DIVERGING = 3
+PER_AXIS, NO_YAW = 4, 5
 
 
 def _assert_same(port: dict, traj, index=None):
@@ -78,15 +83,18 @@ def test_vectorised_equals_simulate_batch(model, batch):
     with np.errstate(all="ignore"):  # the frozen diverged run may overflow in its trial step
         port = ng.simulate_vectorised(CFG, model, pb)
     status = np.asarray(traj.metrics.status)
-    np.testing.assert_array_equal(status, [0, 0, 0, 1])
+    np.testing.assert_array_equal(status, [0, 0, 0, 1, 0, 0])
     assert np.isfinite(np.asarray(traj.metrics.failure_time_s)[DIVERGING])
     # the laws adapted: the comparison is not trivial
     assert np.max(np.abs(port["W"][1])) > 1e-3 and np.max(np.abs(port["Phi"][2])) > 1e-2
+    # the port's per-axis law: the yaw column stays at zero with Gamma_r = 0, the others adapt
+    assert np.all(port["W"][NO_YAW][:, 2] == 0) and np.abs(port["W"][NO_YAW][:, :2]).max() > 1e-3
+    assert np.abs(port["W"][PER_AXIS]).max(axis=0).min() > 1e-4
     for i in range(len(SETS)):
         _assert_same(port, traj, index=i)
 
 
-@pytest.mark.parametrize("row", [2, DIVERGING])
+@pytest.mark.parametrize("row", [2, DIVERGING, PER_AXIS])
 def test_single_run_equals_the_engine(model, batch, row):
     _, traj = batch
     p = default_params(CFG, **SETS[row])

@@ -69,7 +69,10 @@ def test_eigenvalues_are_the_roots_of_eq36_with_the_measured_pe(analysed):
     out, _ = analysed
     with h5py.File(out, "r") as f:
         g = f["analysis"]
-        gam, mu = f["param_gamma"][...], f["param_mu"][...]
+        gam, mu = f["param_gamma_q"][...], f["param_mu_q"][...]
+        for stem in ("gamma", "mu"):  # the grid's axis gamma set the three axes alike
+            for a in "pr":
+                np.testing.assert_array_equal(f[f"param_{stem}_{a}"][...], f[f"param_{stem}_q"])
         a0, gs = f["pe_alpha0"][...], f["pe_gamma"][...]
         re, im = g["eig_real"][...], g["eig_imag"][...]
         assert g.attrs["law"] == "direct"
@@ -95,8 +98,8 @@ def test_matches_a_direct_call_and_keeps_the_inputs(analysed):
     out, _ = analysed
     with h5py.File(out, "r") as f:
         g = f["analysis"]
-        gam = f["param_gamma"][...][:, None]
-        mu = f["param_mu"][...][:, None]
+        gam = f["param_gamma_q"][...][:, None]
+        mu = f["param_mu_q"][...][:, None]
         direct = analyze_batch(
             np.array([[2.0, 3.0, 4.0]]), np.array([[2.5, 3.0, 1.5]]), gam, mu, 0.0, 0.0,
             g["alpha0"][...], g["alpha1"][...], g["gamma_pe"][...], "direct",
@@ -124,7 +127,7 @@ def test_sweep_root_locus_uses_the_pe_levels_hafc_analyze_stores(analysed):
     with h5py.File(out, "r") as f:
         g = f["analysis"]
         assert g.attrs["gamma_mode"] == "norm"
-        assert f["param_gamma"][c] == 1000.0 and f["param_mu"][c] == 0.5
+        assert f["param_gamma_q"][c] == 1000.0 and f["param_mu_q"][c] == 0.5
         np.testing.assert_allclose(params["gamma_pe"], np.sqrt(np.sum(sups**2)), rtol=1e-12)
         assert params["gamma_pe"] > sups[1]  # the pitch sup alone would be the lower bound
         # the analysis group is indexed by combination (NaN where not analysed)

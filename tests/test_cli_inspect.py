@@ -77,8 +77,8 @@ def test_the_csv_table_holds_the_files_values(linear_analysed_sweep, tmp_path, c
         assert len(rows) == f["combination"].shape[0]
         for c, row in enumerate(rows):
             assert int(row["combination"]) == c
-            assert float(row["gamma"]) == f["param_gamma"][c]
-            assert float(row["mu"]) == f["param_mu"][c]
+            assert float(row["gamma"]) == f["param_gamma_q"][c]  # the grid's axis gamma
+            assert float(row["mu"]) == f["param_mu_q"][c]
             assert float(row["ise:q"]) == f["ise"][c, 1]
             assert float(row["hf_fraction"]) == f["hf_fraction"][c]
             assert int(float(row["status"])) == f["status"][c]

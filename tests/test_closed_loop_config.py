@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_shipped_configs_load_with_overrides():
     cfg = load_config(ROOT / "configs/linear_damaged_wing.toml", {"dt": 0.005, "gamma": "1e2"})
-    assert cfg.plant == "linear" and cfg.dt == 0.005 and cfg.gamma == 100.0
+    assert cfg.plant == "linear" and cfg.dt == 0.005 and cfg.gamma == (100.0, 100.0, 100.0)
     assert cfg.damage_case == 4 and cfg.direct
     g = load_config(ROOT / "configs/gtm_damaged_wing.toml")
     assert g.plant == "gtm" and g.basis == "gtm"

@@ -64,8 +64,9 @@ def _cell_of(ds, grid, c, flat, done):
         axes = g["axes"]
         dim = g["dim"] if len(axes) > 1 else axes[0]
         hits = np.ones(ds.sizes[dim], bool)
-        for a in axes:
-            hits &= ds[a].values == flat[f"param_{a}"][c]
+        for a in axes:  # a per-axis group's axis (gamma) is stored as its members' columns
+            col = f"param_{a}" if f"param_{a}" in flat else f"param_{a}_q"
+            hits &= ds[a].values == flat[col][c]
         (i,) = np.flatnonzero(hits)
         cell[dim] = int(i)
     return cell

@@ -70,7 +70,7 @@ def test_horizon_vectors_and_names_are_checked(values, says):
 
 def test_table_paths_and_per_axis_keys_are_accepted():
     cfg = make_config({**BASE, "learning.gamma": 10.0, "kp_q": 5.0})
-    assert cfg.gamma == 10.0 and cfg.kp == (3.0, 5.0, 3.0)
+    assert cfg.gamma == (10.0, 10.0, 10.0) and cfg.kp == (3.0, 5.0, 3.0)
 
 
 @pytest.mark.parametrize(("key", "value", "says"), [b for b in BAD if not isinstance(b[1], str)])
@@ -108,7 +108,7 @@ def test_cli_set_refuses_with_exit_2_and_one_line():
 
 def test_load_config_keeps_typed_strings_when_asked():
     cfg = ROOT / "configs" / "linear_damaged_wing.toml"
-    assert load_config(cfg, {"gamma": "1e2"}).gamma == 100.0  # Python API: strings are TOML
+    assert load_config(cfg, {"gamma": "1e2"}).gamma == (100.0,) * 3  # Python API: strings are TOML
     with pytest.raises(ConfigError, match="must be a number"):
         load_config(cfg, {"damage_case": "4"}, parse_strings=False)  # CLI / spec: strict
 

@@ -78,7 +78,7 @@ def test_stored_gradient_is_the_central_difference_of_forward_runs(swept):
     rows = (0, 3)  # two corners of the 2 x 2 grid
     pts = []
     for row in rows:
-        g, mu = float(data["param_gamma"][row]), float(data["param_mu"][row])
+        g, mu = float(data["param_gamma_q"][row]), float(data["param_mu_q"][row])
         e, f = np.exp(h), np.exp(-h)
         pts += [(g, mu), (g * e, mu), (g * f, mu), (g, mu * e), (g, mu * f)]
     v = J(pts).reshape(len(rows), 5)

@@ -15,6 +15,7 @@ from hafc_jax.cli.main import main
 from hafc_jax.closed_loop import default_params, load_config, simulate
 from hafc_jax.sweep import SpecError, loads_spec
 from hafc_jax.sweep.grid import expand
+from hafc_jax.sweep.runner import batched_params
 
 ROOT = Path(__file__).resolve().parents[1]
 LINEAR = ROOT / "configs" / "linear_damaged_wing.toml"
@@ -26,14 +27,17 @@ def _spec(grid: str) -> str:
     return f'name = "p"\nbase = "{LINEAR}"\n[overrides]\n{over}\n[grid]\n{grid}\n'
 
 
-def test_a_gain_group_axis_is_three_zipped_axes():
+def test_a_group_axis_is_one_axis_that_sets_its_three_members():
     spec = loads_spec(_spec("kp = [8.0, 12.0]\ngamma = [0.0, 100.0]"))
-    assert spec.axis_names == ("kp_p", "kp_q", "kp_r", "gamma")
+    assert spec.axis_names == ("kp", "gamma")
     grid = expand(spec)
     assert grid.shape == (2, 2)
-    vals = grid.values_at(np.arange(4))
-    np.testing.assert_array_equal(vals["kp_p"], vals["kp_q"])
-    np.testing.assert_array_equal(vals["kp_q"], [8.0, 8.0, 12.0, 12.0])
+    np.testing.assert_array_equal(grid.values_at(np.arange(4))["kp"], [8.0, 8.0, 12.0, 12.0])
+    cfg = load_config(LINEAR, OVERRIDES)
+    run = batched_params(grid, default_params(cfg), np.arange(4))
+    for stem, want in (("kp", [8.0, 8.0, 12.0, 12.0]), ("gamma", [0.0, 100.0, 0.0, 100.0])):
+        for axis in "pqr":
+            np.testing.assert_array_equal(getattr(run, f"{stem}_{axis}"), want)
 
 
 @pytest.mark.parametrize(

@@ -74,7 +74,7 @@ def test_set_accepts_table_paths_and_suggests_the_nearest_key(tmp_path, capsys):
 
     cfg = load_config(ROOT / "configs" / "linear_damaged_wing.toml",
                       overrides={"learning.gamma": 123.0}, parse_strings=False)  # fmt: skip
-    assert cfg.gamma == 123.0
+    assert cfg.gamma == (123.0, 123.0, 123.0)
     with pytest.raises(ConfigError, match=r"unknown config key 'gama' \(did you mean 'gamma'"):
         load_config(overrides={"gama": 1.0})
     spec = tmp_path / "s.toml"

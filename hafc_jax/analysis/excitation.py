@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import parameters as pnames
 from .coupling import case_of
 from .transition import LAWS
 
@@ -119,7 +120,8 @@ def learning_inputs(params: dict, law: str) -> dict:
     broadcast against the ``(N, 3)`` axes. JAX arrays (traced or not) give JAX arrays.
     """
     if not isinstance(law, str):  # a combination beyond the paper's: every parameter as given
-        return _learning_columns(params, {*params, "gamma", "mu", "lam", "r"})
+        stems = {pnames.GROUP_OF.get(k, k) for k in params}
+        return _learning_columns(params, {*stems, "gamma", "mu", "lam", "r"})
     if law not in LAWS:
         raise ValueError(f"unknown law {law!r}; expected one of {LAWS}")
     out = _learning_columns(params, ("gamma", "mu", "lam", "r"))
@@ -137,10 +139,16 @@ def learning_inputs(params: dict, law: str) -> dict:
 
 
 def _learning_columns(params: dict, keys) -> dict:
-    """``params[k]`` (0 where absent) as ``(N, 1)`` columns (scalars stay scalars)."""
-    xp = _xp(*(params.get(k, 0.0) for k in keys))
+    """``params[k]`` (0 where absent) as ``(N, 1)`` columns (scalars stay scalars); a per-axis
+    group given by its members (``gamma_p``, ``gamma_q``, ``gamma_r``) as ``(N, 3)``."""
+    xp = _xp(*params.values())
     out = {}
     for k in keys if isinstance(keys, tuple) else sorted(keys):
+        members = pnames.AXIS_GROUPS.get(k, ())
+        if k not in params and members and all(m in params for m in members):
+            v = xp.stack([xp.asarray(params[m], np.float64) for m in members], axis=-1)
+            out[k] = v.reshape(-1, 3)
+            continue
         v = xp.asarray(params.get(k, 0.0), np.float64)
         out[k] = v.reshape(-1, 1) if v.ndim else v
     return out

@@ -32,7 +32,7 @@ class ConfigError(ValueError):
     """A bad configuration (unknown key, bad value): one line."""
 
 
-# run parameters that are config keys as they are (kp, ki, ref_a are per-axis vectors here)
+# run parameters that are config keys as they are (the per-axis groups are vectors here)
 _CONFIG_RUN_KEYS = frozenset(
     f for f in names.RUN_FIELD_NAMES if not any(f in g for g in names.AXIS_GROUPS.values())
 )
@@ -95,11 +95,12 @@ class SimConfig(BaseModel):
     # metrics
     hf_cutoff_factor: float = 5.0  # HF cutoff = factor * ref_a[q]
     pe_window_s: tuple[float, float] = (0.0, math.inf)
-    # defaults of the batched parameters
-    gamma: float = 0.0
-    mu: float = 0.0
-    lam: float = 0.0
-    eta: float = 0.0
+    # defaults of the batched parameters; gamma, mu, lam, eta per axis (p, q, r): a number sets
+    # the three, a list of three sets each, gamma_q = ... one (as kp)
+    gamma: Vec3 = (0.0, 0.0, 0.0)
+    mu: Vec3 = (0.0, 0.0, 0.0)
+    lam: Vec3 = (0.0, 0.0, 0.0)
+    eta: Vec3 = (0.0, 0.0, 0.0)
     r: float = 0.0
     # the learning parameters of the laws beyond the paper (each law declares its own)
     __annotations__.update({f.name: "float" for f in LAW_FIELDS})
@@ -145,6 +146,21 @@ class SimConfig(BaseModel):
     def _positive_vec(cls, v: tuple[float, ...]) -> tuple[float, ...]:
         if not all(x > 0 and math.isfinite(x) for x in v):
             raise ValueError("every entry must be finite and > 0")
+        return v
+
+    @field_validator(*names.LEARNING_GROUPS, mode="before")
+    @classmethod
+    def _one_or_three(cls, v):
+        """A learning rate given as one number is the same on the three axes."""
+        return (v, v, v) if isinstance(v, int | float) and not isinstance(v, bool) else v
+
+    @field_validator(*names.LEARNING_GROUPS)
+    @classmethod
+    def _learning_vec(cls, v: Vec3, info) -> Vec3:
+        for member, x in zip(names.AXIS_GROUPS[info.field_name], v, strict=True):
+            err = names.rule_error(member, x)
+            if err:
+                raise ValueError(f"{member} {err}")
         return v
 
     @field_validator("multisine_amplitude")
@@ -284,12 +300,15 @@ def _format_error(exc: ValidationError) -> str:
 
 
 def _per_axis_keys(values: dict[str, Any]) -> dict[str, Any]:
-    """kp_p = 5 sets kp[0] (likewise ki_*, ref_a_*), over the vector's value or default."""
+    """kp_p = 5 sets kp[0] (likewise ki_*, ref_a_*, gamma_*, ...), over the vector's value or
+    default."""
     out = dict(values)
     for stem, group in names.AXIS_GROUPS.items():
         for i, key in enumerate(group):
             if key in out:
                 base = out.get(stem, SimConfig.model_fields[stem].default)
+                if stem in names.LEARNING_GROUPS and isinstance(base, int | float):
+                    base = (base, base, base)
                 if not isinstance(base, list | tuple) or len(base) != 3:
                     break  # the vector itself is bad: pydantic reports it
                 vec = list(base)

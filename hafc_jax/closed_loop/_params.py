@@ -33,13 +33,20 @@ RunParams.__doc__ = (
 LearningParams = RunParams  # the name before the core split (issue 7); same fields and more
 
 
+# a per-axis group (gamma_p, gamma_q, gamma_r) is one (3,) leaf named by its stem
+LEARNING_LEAVES = tuple(
+    dict.fromkeys(
+        names.GROUP_OF.get(f.name, f.name) for f in names.RUN_FIELDS if f.group == "learning"
+    )
+)
 Learning = NamedTuple(  # noqa: UP014 - the fields come from the one list in parameters.py
-    "Learning", [(f.name, Array) for f in names.RUN_FIELDS if f.group == "learning"]
+    "Learning", [(name, Array) for name in LEARNING_LEAVES]
 )
 Learning.__doc__ = (
-    "The learning parameters of every law: gamma, mu (Eq. (15)), lam, eta (Eq. (17)), r"
-    " (Eq. (18) normalisation / Eq. (23) R(0) = r I), then those the laws beyond the paper"
-    " declare (hafc_jax/laws); each law reads its own (``Law.reads``)."
+    "The learning parameters of every law: gamma, mu (Eq. (15)), lam, eta (Eq. (17)), each"
+    " (3,) (one per axis: p, q, r), r () (Eq. (18) normalisation / Eq. (23) R(0) = r I), then"
+    " those the laws beyond the paper declare (hafc_jax/laws); each law reads its own"
+    " (``Law.reads``)."
 )
 
 
@@ -134,7 +141,9 @@ def to_params(run: RunParams, vectors: VectorLeaves, plant: Any, model: Any) -> 
         return jnp.stack([getattr(r, k) for k in names.AXIS_GROUPS[stem]])
 
     return Params(
-        learning=Learning(*(getattr(r, f) for f in Learning._fields)),
+        learning=Learning(
+            *(axes(f) if f in names.AXIS_GROUPS else getattr(r, f) for f in Learning._fields)
+        ),
         gains=Gains(axes("kp"), axes("ki"), axes("ref_a"), r.direct_basis_gain, r.inversion_floor),
         command=Command(
             r.doublet_amplitude,
@@ -192,7 +201,8 @@ def _dtype(name: str):
 
 
 def expand_axis_groups(values: dict[str, Any]) -> dict[str, Any]:
-    """``kp=v`` (likewise ki, ref_a) sets kp_p, kp_q, kp_r; a per-axis key wins over it."""
+    """``kp=v`` (likewise ki, ref_a, gamma, mu, lam, eta) sets kp_p, kp_q, kp_r; a per-axis key
+    wins over it."""
     out = dict(values)
     for stem, group in names.AXIS_GROUPS.items():
         if stem in out:

@@ -39,8 +39,8 @@ def safe_norm(x: Array) -> Array:
 
 
 class DirectParams(NamedTuple):
-    gamma: Array  # learning rate Gamma, ()
-    mu: Array  # e-modification mu, ()
+    gamma: Array  # learning rate Gamma, (3,) one per axis (or () for all three)
+    mu: Array  # e-modification mu, (3,) or ()
 
 
 class DirectState(NamedTuple):

@@ -17,8 +17,8 @@ from ._direct import safe_norm
 
 
 class LyapunovIndirectParams(NamedTuple):
-    lam: Array  # learning rate Lambda, ()
-    eta: Array  # e-modification eta, ()
+    lam: Array  # learning rate Lambda, (3,) one per axis (or ())
+    eta: Array  # e-modification eta, (3,) or ()
     r: Array  # normalisation weight (R = r I), ()
 
 

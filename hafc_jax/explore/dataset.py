@@ -36,6 +36,7 @@ from hafc_jax.io.hdf5 import (
     as_text,
     open_for_reading,
 )
+from hafc_jax.parameters import field_of, group_axes
 
 ANALYSIS_GROUP = "analysis"
 _SCALES = ("combination", "rate", "root", "coef")
@@ -137,7 +138,11 @@ def open_sweep(path: str | Path, *, histories: bool = True) -> xr.Dataset:
             if len(axes) == 1:
                 coords[dim] = xr.Variable(dim, f[axes[0]][...], attrs=_attrs(f[axes[0]]))
             else:
-                coords[dim] = xr.Variable(dim, np.arange(int(g["size"])))
+                if group_axes(axes) == [dim]:  # a per-axis group swept as one: its stem
+                    attrs = {**_attrs(f[axes[0]]), "long_name": field_of(dim).label}
+                    coords[dim] = xr.Variable(dim, f[axes[0]][...], attrs=attrs)
+                else:
+                    coords[dim] = xr.Variable(dim, np.arange(int(g["size"])))
                 for a in axes:
                     coords[a] = xr.Variable(dim, f[a][...], attrs=_attrs(f[a]))
         per_combination = (

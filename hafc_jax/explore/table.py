@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..parameters import GROUP_OF
+
 
 def quantities(ds, grid: list[str]) -> dict[str, np.ndarray]:
     """Every per-combination quantity of ``ds`` (``open_sweep``) as a flat float64 array in
@@ -47,7 +49,10 @@ def table_of(ds) -> dict[str, np.ndarray]:
     for name in ds.data_vars:
         if name.startswith("param_") and ds[name].dims == tuple(grid):
             axis = name.removeprefix("param_")
-            if axis in ds.coords:  # the grid's own axes first
+            stem = GROUP_OF.get(axis)  # a per-axis group swept as one axis: by its stem
+            if stem in ds.coords and stem in grid and stem not in cols:
+                cols[stem] = ds[name].values.reshape(n)
+            elif axis in ds.coords:  # the grid's own axes first
                 cols[axis] = ds[name].values.reshape(n)
     cols["done"] = ds["done"].values.reshape(n).astype(int)
     cols.update(quantities(ds, grid))

@@ -20,6 +20,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from ..parameters import AXIS_GROUPS, GROUP_OF, group_axes
 from .lock import LockedError, WriterLock, live_writer, read_holder
 from .superblock import SuperblockError, clear_status_flags, read_superblock
 
@@ -548,16 +549,19 @@ class Results:
 
     @property
     def axes(self) -> dict[str, np.ndarray]:
-        """Grid axis name -> its values along its dimension."""
-        return {
-            a: _read(self._f, a if len(g["axes"]) > 1 else g["dim"], self.path)
-            for g in self.grid
-            for a in g["axes"]
-        }
+        """Grid axis name -> its values along its dimension (a per-axis group swept as one,
+        ``gamma = [...]``, is its stem: ``axis_names``)."""
+        out = {}
+        for g in self.grid:
+            for a, stored in zip(group_axes(g["axes"]), _stored_axes(g), strict=True):
+                out[a] = _read(self._f, stored, self.path)
+        return out
 
     @property
     def axis_names(self) -> list[str]:
-        return [a for g in self.grid for a in g["axes"]]
+        """The grid's axes; the three members of a per-axis group swept together (the spec's
+        ``gamma = [...]`` zips gamma_p, gamma_q, gamma_r) as the group's stem."""
+        return [a for g in self.grid for a in group_axes(g["axes"])]
 
     @property
     def metric_names(self) -> list[str]:
@@ -576,7 +580,23 @@ class Results:
         return _read(self._f, "time", self.path) if "time" in self._f else None
 
     def param(self, name: str) -> np.ndarray:
-        return _read(self._f, PARAM_PREFIX + name, self.path)
+        """A run parameter's column. A per-axis group's stem (``gamma``) reads its members where
+        they are equal in every row (a ResultsFileError naming them where not); a member
+        (``gamma_q``) of a file from before its group was per axis reads the one column."""
+        key = PARAM_PREFIX + name
+        members = AXIS_GROUPS.get(name, ())
+        if key not in self._f and members and all(PARAM_PREFIX + m in self._f for m in members):
+            cols = [_read(self._f, PARAM_PREFIX + m, self.path) for m in members]
+            if not all(np.array_equal(cols[0], c, equal_nan=True) for c in cols[1:]):
+                raise ResultsFileError(
+                    f"{name} differs between the axes in {self.path}: name one of "
+                    + ", ".join(members)
+                )
+            return cols[0]
+        stem = GROUP_OF.get(name)
+        if key not in self._f and stem and PARAM_PREFIX + stem in self._f:
+            key = PARAM_PREFIX + stem
+        return _read(self._f, key, self.path)
 
     def metric(self, name: str) -> np.ndarray:
         if name not in self._f or name not in self.metric_names:
@@ -614,6 +634,15 @@ class Results:
         return {a: self.param(a)[np.asarray(combos)] for a in self.axis_names}
 
 
+def _stored_axes(g) -> list[str]:
+    """The datasets holding a dimension's values, one per ``group_axes`` name."""
+    axes = [str(a) for a in g["axes"]]
+    if len(axes) == 1:
+        return [str(g["dim"])]
+    shown = group_axes(axes)
+    return [AXIS_GROUPS[a][0] if a in AXIS_GROUPS and a not in axes else a for a in shown]
+
+
 # Root attributes a reader needs (docs/hdf5.md, "Root attributes").
 REQUIRED_ATTRS = ("schema", "grid_json", "grid_dims", "grid_shape", "metric_names", "spec_hash")
 
@@ -626,6 +655,13 @@ def _read(f: h5py.File, name: str, path: Path, sel=Ellipsis) -> np.ndarray:
         raise ResultsFileError(
             f"{path} is damaged: dataset '{name}' cannot be read ({' '.join(str(exc).split())})"
         ) from None
+
+
+def _columns(f: h5py.File, axis: str) -> tuple[str, ...]:
+    """The param columns holding an axis: its own, or a per-axis group's three members."""
+    if PARAM_PREFIX + axis in f or axis not in AXIS_GROUPS:
+        return (axis,)
+    return AXIS_GROUPS[axis]
 
 
 def _damaged(path: Path, what: str) -> ResultsFileError:
@@ -653,7 +689,8 @@ def _verify(f: h5py.File, path: Path):
     n = int(np.prod(shape, dtype=np.int64))
     names = ["combination", "done"]
     for dim, ax in axes:
-        names += [INDEX_PREFIX + dim] + [PARAM_PREFIX + a for a in ax]
+        # a per-axis group's axis (gamma) is stored as its members' columns (param_gamma_p, ...)
+        names += [INDEX_PREFIX + dim] + [PARAM_PREFIX + m for a in ax for m in _columns(f, a)]
         names += [dim] if len(ax) == 1 else [dim, *ax]
     metric_names = [str(m) for m in np.atleast_1d(f.attrs["metric_names"]) if m]
     history_names = [str(h) for h in np.atleast_1d(f.attrs.get("history_names", [""])) if h]

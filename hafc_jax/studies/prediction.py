@@ -124,7 +124,8 @@ def diverged(cfg, traj):
 
 
 def delay_bisection(gammas, iterations=7, lo=1e-4, hi=None, cfg=None):
-    """Batched bisection in log(delay); returns (lo, hi) brackets per Gamma and the trace."""
+    """Batched bisection in log(delay); returns (lo, hi) brackets per Gamma and the trace. A
+    Gamma is a number (the three axes) or three (p, q, r)."""
     cfg = cfg or study_config()
     n = len(gammas)
     lo = np.full(n, lo)

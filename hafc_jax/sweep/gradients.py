@@ -96,18 +96,21 @@ def check_gradient_values(spec, grid, base_params) -> None:
     """Every value a named parameter takes (its grid axis, else the base config) must be > 0
     and finite: the derivative is with respect to ln(p)."""
     for n in spec.output.gradients:
-        for f in members(n):
-            if f in grid.values:
-                v = np.asarray(grid.values[f], np.float64)
-                where = f"grid.{f}"
+        group = members(n)
+        base = {f: np.asarray(getattr(base_params, f), np.float64).reshape(-1) for f in group}
+        same = all(np.array_equal(base[group[0]], base[f]) for f in group)
+        for f in group:
+            src = f if f in grid.values else pnames.GROUP_OF.get(f)  # axis gamma sets gamma_q
+            if src in grid.values:
+                v, where, shown = np.asarray(grid.values[src], np.float64), f"grid.{src}", src
             else:
-                v = np.asarray(getattr(base_params, f), np.float64).reshape(-1)
-                where = "the base config (not swept)"
+                v, where = base[f], "the base config (not swept)"
+                shown = n if same else f
             bad = v[~(np.isfinite(v) & (v > 0))]
             if bad.size:
                 raise SpecError(
-                    f"output.gradients: {f} = {bad[0]:g} in {where}; dJ/dln({n}) needs "
-                    f"{f} > 0 at every combination"
+                    f"output.gradients: {shown} = {bad[0]:g} in {where}; dJ/dln({n}) needs "
+                    f"{shown} > 0 at every combination"
                 )
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..parameters import group_axes
 from .spec import SpecError, SweepSpec
 
 
@@ -72,7 +73,8 @@ def expand(spec: SweepSpec) -> Grid:
         if axis.name in placed:
             continue
         group = group_of.get(axis.name, (axis.name,))
-        name = axis.name if len(group) == 1 else "zip_" + "_".join(group)
+        shown = group_axes(group)  # a per-axis group's members by its stem
+        name = shown[0] if len(shown) == 1 else "zip_" + "_".join(shown)
         dims.append(GridDim(name=name, axes=tuple(group), size=len(axis.values)))
         placed.update(group)
     values = {}

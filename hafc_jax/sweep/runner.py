@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import parameters as names
 from ..parameters import CONDITION_FIELDS
 from . import budget
 from .chunking import (
@@ -71,8 +72,9 @@ def batched_params(grid: Grid, base_params, combos: np.ndarray):
     out = {}
     for name, leaf in _fields(base_params).items():
         dtype = np.asarray(leaf).dtype
-        if name in values:
-            out[name] = values[name].astype(dtype)
+        swept = name if name in values else names.GROUP_OF.get(name)  # kp_q from axis kp
+        if swept in values:
+            out[name] = values[swept].astype(dtype)
         else:
             out[name] = np.full(len(combos), np.asarray(leaf), dtype=dtype)
     return type(base_params)(**out)
@@ -81,7 +83,7 @@ def batched_params(grid: Grid, base_params, combos: np.ndarray):
 def _check_axes(grid: Grid, base_params) -> None:
     known = tuple(_fields(base_params))
     for a in grid.axis_names:
-        if a not in known:
+        if a not in known and not set(names.AXIS_GROUPS.get(a, ("",))) <= set(known):
             raise SpecError(f"grid axis '{a}' is not a run parameter ({', '.join(known)})")
 
 

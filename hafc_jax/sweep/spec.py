@@ -59,7 +59,7 @@ from .._textfile import loads_toml, read_text
 KNOWN_AXES = names.RUN_FIELD_NAMES
 INT_AXES = names.INT_FIELDS
 FLOAT_AXES = names.FLOAT_FIELDS
-# a grid axis named for a per-axis group sets its three members together (zipped)
+# a grid axis named for a per-axis group (kp, gamma, ...) is one axis that sets its three members
 GROUP_AXES = names.AXIS_GROUPS
 DAMAGE_CASES = names.DAMAGE_CASES
 
@@ -306,18 +306,12 @@ def parse_spec(data: dict[str, Any], *, where: str = "", source_toml: str = "") 
         )
     groups = [list(g) for g in groups]
     for name, raw in grid.items():
-        if name in GROUP_AXES:  # kp = [...]: kp_p, kp_q, kp_r take the values together
+        if name in GROUP_AXES:  # kp = [...]: one axis; each run's kp_p, kp_q, kp_r take it
             members = GROUP_AXES[name]
             clash = [m for m in members if m in grid]
             if clash:
                 raise SpecError(f"{prefix}grid.{name} and grid.{clash[0]} both set {clash[0]}")
-            vals = _axis_values(members[0], raw, prefix)
-            axes += [Axis(name=m, values=vals) for m in members]
-            named = [g for g in groups if name in g]
-            for g in named:  # a zip group naming the stem zips its three members
-                g[g.index(name) : g.index(name) + 1] = list(members)
-            if not named:
-                groups.append(list(members))
+            axes.append(Axis(name=name, values=_axis_values(members[0], raw, prefix)))
             continue
         if name not in KNOWN_AXES:
             raise _unknown_axis(name, where, KNOWN_AXES + tuple(GROUP_AXES))

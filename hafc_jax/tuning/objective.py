@@ -104,7 +104,9 @@ QUANTITIES = {
     "delay_margin_s": _dm,  # predicted, pitch axis, plant input
     "phase_margin_deg": _pm,
     "hf_fraction": lambda ctx: ctx["metrics"].hf_fraction,
+    "ise_p": lambda ctx: ctx["metrics"].ise[0],  # roll
     "ise_q": lambda ctx: ctx["metrics"].ise[AXIS_Q],
+    "ise_r": lambda ctx: ctx["metrics"].ise[2],  # yaw
 }
 MARGIN_QUANTITIES = ("delay_margin_s", "phase_margin_deg")
 

@@ -486,7 +486,7 @@ def check(spec: TuneSpec, params: dict[str, float], iterations: int | None = Non
     if iters and dm_min is not None:
         over = {"save_every": 1, **{k: float(v) for k, v in params.items()}}
         cfg = check_horizon(config_of(spec, over))
-        g = [float(cfg.gamma)]
+        g = [cfg.gamma]  # the per-axis rates of the point (default_params reads the three)
         lo, hi, _ = delay_bisection(g, iterations=iters, lo=1e-3, cfg=cfg)
         traj = simulate_batch(cfg, stack_params([default_params(cfg, delay_s=dm_min)]))
         out.update(
