@@ -81,6 +81,11 @@ class Layout:
     history: tuple[FieldLayout, ...]
     n_time: int | None
     component_dims: Mapping[str, int] = field(default_factory=dict)
+    # every chunk written (with the fill value) when the file is made, histories uncompressed:
+    # later writes overwrite in place and never allocate, so a file system that fills up fails
+    # the creation, not a write that a compressed chunk's move would half-lose (the cluster's
+    # shards, io/shards.py)
+    preallocate: bool = False
 
 
 def _storable(dtype) -> str:
@@ -200,6 +205,8 @@ def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size:
                 chunks=(min(layout.n, _MAX_CHUNK_ROWS),),
             )
             ds.dims[0].attach_scale(comb)
+            if layout.preallocate:
+                ds[...] = np.full(layout.n, -1, np.int32)
 
         def create(fl: FieldLayout, compress: bool):
             row = int(np.prod(fl.shape, dtype=np.int64)) * np.dtype(fl.dtype).itemsize
@@ -227,6 +234,8 @@ def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size:
             if base in _UNITS and fl.name.startswith(HISTORY_PREFIX):
                 ds.attrs["units"] = _UNITS[base]
             _gradient_attrs(ds, fl.name, attrs)
+            if layout.preallocate:
+                ds[...] = np.full(ds.shape, _fill(fl.dtype), dtype=fl.dtype)
             return ds
 
         for fl in layout.params:
@@ -234,10 +243,12 @@ def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size:
         for fl in layout.metrics:
             create(fl, compress=False)
         for fl in layout.history:
-            create(fl, compress=True)
+            create(fl, compress=not layout.preallocate)
         done = f.create_dataset(
             "done", shape=(layout.n,), dtype="uint8", fillvalue=0, chunks=(min(layout.n, 65536),)
         )
+        if layout.preallocate:
+            done[...] = np.zeros(layout.n, np.uint8)
         done.dims[0].attach_scale(comb)
         done.attrs["long_name"] = "1 where the combination's outputs are written (crash-safe)"
 

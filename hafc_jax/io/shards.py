@@ -132,7 +132,7 @@ def open_shard(
             raise ResultsFileError(f"{path} holds block {info.start}..{info.stop}, not {start}..")
         return SweepWriter.resume(path, str(attrs["spec_hash"]))
     path.parent.mkdir(parents=True, exist_ok=True)
-    shard = replace(layout, n=int(stop - start))
+    shard = replace(layout, n=int(stop - start), preallocate=True)  # no allocation mid-task
     full = {**attrs, "block_start": int(start), "block_stop": int(stop)}
     return SweepWriter.create(path, shard, full, batch_size=batch_size)
 

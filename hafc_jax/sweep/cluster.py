@@ -209,6 +209,18 @@ def _shard_io(path: Path):
         ) from None
 
 
+def _discard_if_write_failed(path: Path, exc: BaseException) -> None:
+    """A shard whose write failed (``_shard_io``: a full file system) is removed: a failed
+    flush may have lost chunks of rows already marked done (a chunk of several rows rewritten,
+    compressed to a new place), so it cannot vouch for any of its rows; --resume runs them
+    again. Found by tests/test_cluster_faults.py on a full tmpfs: a done row read back as
+    zeros after the merge."""
+    if isinstance(exc, ClusterError) and str(exc).startswith("cannot write the shard"):
+        for p in (path, path.with_name(path.name + ".lock")):  # the lock a failed close kept
+            with contextlib.suppress(OSError):
+                p.unlink()
+
+
 def run_block(job: Job, start: int, stop: int, rows: np.ndarray) -> dict:
     """One task: the rows ``rows`` (sorted combination numbers in ``start .. stop - 1``) that are
     not done in the block's shard, chunk by chunk, into the shard. Returns its bookkeeping."""
@@ -221,16 +233,20 @@ def run_block(job: Job, start: int, stop: int, rows: np.ndarray) -> dict:
     compiles0 = _WORKER["compiles"]
     t_setup = time.perf_counter() - t0
     path = shard_path(job.shard_dir, start, stop)
-    with _shard_io(path):
-        writer = open_shard(
-            path,
-            job.layout,
-            job.attrs,
-            start=start,
-            stop=stop,
-            batch_size=job.batch_size,
-            wait_s=job.lock_wait_s,
-        )
+    try:
+        with _shard_io(path):
+            writer = open_shard(
+                path,
+                job.layout,
+                job.attrs,
+                start=start,
+                stop=stop,
+                batch_size=job.batch_size,
+                wait_s=job.lock_wait_s,
+            )
+    except ClusterError as exc:  # e.g. created, then the file system filled while it opened
+        _discard_if_write_failed(path, exc)
+        raise
     t_open = time.perf_counter() - t0 - t_setup
     t_call = t_wait = t_write = 0.0
     n_run = 0
@@ -274,12 +290,17 @@ def run_block(job: Job, start: int, stop: int, rows: np.ndarray) -> dict:
             pending = (chunk, result)
         if pending is not None:
             write(*pending)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(Exception):  # the first error is the one to report
             writer.close()
+        _discard_if_write_failed(path, exc)
         raise
-    with _shard_io(path):
-        writer.close()
+    try:
+        with _shard_io(path):
+            writer.close()
+    except ClusterError as exc:
+        _discard_if_write_failed(path, exc)
+        raise
     _WORKER["tasks"] += 1
     return {
         "start": int(start),
