@@ -38,7 +38,8 @@ def test_sweep_writes_every_combination(swept, capsys):
     _, _, out = swept
     with h5py.File(out, "r") as f:
         assert f["done"][...].all()
-        np.testing.assert_array_equal(f["param_gamma"][...], [0.0, 10.0, 1000.0])
+        for a in "pqr":  # the grid axis gamma sets the three axes alike
+            np.testing.assert_array_equal(f[f"param_gamma_{a}"][...], [0.0, 10.0, 1000.0])
         assert (f["status"][...] == 0).all()
         assert np.isfinite(f["ise"][...]).all()
         cfg = json.loads(f.attrs["config_json"])

@@ -25,6 +25,12 @@ from hafc_jax.io import ResultsFileError
 matplotlib.use("Agg")
 
 
+SCENARIO_SPEC = SPEC.replace("seed = [0, 1]\n", "") + (
+    "[scenarios]\nlist = [{damage_case = 1, seed = 5}, {damage_case = 2, seed = 6},"
+    " {damage_case = 3, seed = 5}]\n"
+)
+
+
 @pytest.fixture(scope="module")
 def files(tmp_path_factory, linear_analysed_sweep):
     d = tmp_path_factory.mktemp("explore")
@@ -33,7 +39,10 @@ def files(tmp_path_factory, linear_analysed_sweep):
     partial = d / "partial.h5"
     with pytest.raises(Interrupt):
         run_fake_sweep(partial, SPEC, sim=failing_simulate(100.0), batch_size=4)
-    return {"full": full, "partial": partial, "linear": linear_analysed_sweep}
+    scenario = d / "scenario.h5"  # issue 19: a [scenarios] list, the last dimension
+    run_fake_sweep(scenario, SCENARIO_SPEC, batch_size=7)
+    return {"full": full, "partial": partial, "linear": linear_analysed_sweep,
+            "scenario": scenario}  # fmt: skip
 
 
 def _flat(path):
@@ -72,7 +81,7 @@ def _cell_of(ds, grid, c, flat, done):
     return cell
 
 
-@pytest.mark.parametrize("which", ["full", "partial", "linear"])
+@pytest.mark.parametrize("which", ["full", "partial", "linear", "scenario"])
 def test_every_value_is_the_flat_files_at_the_same_combination(files, which):
     path = files[which]
     flat, grid = _flat(path)

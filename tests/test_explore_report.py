@@ -139,8 +139,8 @@ def test_a_clicked_cell_shows_that_combination_with_the_files_values(browser, re
     c = int(shown.get_attribute("data-combination"))
     with h5py.File(src, "r") as f:
         gamma, mu = f["gamma"][...], f["mu"][...]
-        want = np.flatnonzero((f["param_gamma"][...] == gamma[cell[0]])
-                              & (f["param_mu"][...] == mu[cell[1]]))  # fmt: skip
+        want = np.flatnonzero((f["param_gamma_q"][...] == gamma[cell[0]])
+                              & (f["param_mu_q"][...] == mu[cell[1]]))  # fmt: skip
         assert [c] == list(want), "the clicked cell shows another combination"
         values = shown.locator("td.v")
         assert values.count() > 20

@@ -48,7 +48,10 @@ def test_every_registered_law_is_a_complete_hashable_object():
         for f in law.fields:  # its own parameters are run parameters, config keys, learning
             assert names.FIELDS[f.name] == f and f.group == "learning"
         for r in law.reads:
-            assert r in names.FIELDS, (name, r)
+            assert r in names.FIELDS or r in names.AXIS_GROUPS, (
+                name,
+                r,
+            )  # kp_q, or gamma (p, q, r)
         assert law.learning_rate is None or law.learning_rate in law.reads
 
 

@@ -73,6 +73,12 @@ def summary(res, n: int = 5, weights=(0.0, 1.0, 0.0)) -> str:
             for k, c in zip(*np.unique(status, return_counts=True), strict=True)
         }
         lines.append("status: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    from ..sweep.robust import file_layout
+    from ._robust import robust_lines
+
+    layout = file_layout(res)
+    if layout is not None and RANK_METRIC in res.metric_names and status is not None:
+        lines += robust_lines(res, layout, weights)  # the scenarios' reductions (issue 19)
     analysis = read_analysis_fields(res.path)
     dm = analysis.get("plant_delay_margin_s") if analysis else None
     if RANK_METRIC in res.metric_names:

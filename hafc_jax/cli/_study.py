@@ -1,4 +1,4 @@
-"""``hafc study prediction|claims``: the studies behind the README's numbers, as commands.
+"""``hafc study prediction|claims|robust``: the studies behind the README's numbers, as commands.
 
 - ``hafc study prediction [--plant linear|gtm] [--gains soft|study] [--quick] [--out DIR]``:
   the prediction-vs-simulation study (``hafc_jax.studies.prediction``; docs/analysis.md): the
@@ -9,6 +9,9 @@
   (``hafc_jax.sweep.claims``) judged from the sweep files ``hafc paper`` wrote, each verdict
   with the run length and grid it came from; runs shorter than the length the claims are
   checked at give "not checked at this length".
+- ``hafc study robust [--spec S] [--results F] [--min-delay-margin 0.05] [--out DIR]``: the
+  single-case design against the robust design over damage cases and speeds
+  (``hafc_jax.studies.robust``; docs/study.md).
 """
 
 from __future__ import annotations
@@ -58,13 +61,32 @@ def add_parser(subparsers) -> None:
         "claims.MIN_DURATION_S)",
     )
     cl.set_defaults(func=run_claims)
+    rb = sub.add_parser(
+        "robust",
+        help="the single-case design against the robust design over damage cases and speeds",
+        description="Sweep the direct law's Gamma x mu over damage cases 0-6 x 80, 100, 130 kt "
+        "(sweeps/robust_direct_scenarios.toml; resumed where its file exists), analyse it, and "
+        "compare the design picked in damage case 4 at 100 kt alone with the one picked over "
+        "every scenario, under a predicted delay margin requirement (hafc_jax.studies.robust; "
+        "about 1 min on 2 cores).",
+    )
+    rb.add_argument("--spec", default="sweeps/robust_direct_scenarios.toml", help="the sweep")
+    rb.add_argument(
+        "--results",
+        default="out/robust_direct_scenarios.h5",
+        help="its results file (the sweep's default output)",
+    )
+    rb.add_argument("--min-delay-margin", type=float, default=0.05,
+                    help="the requirement on plant_delay_margin_s:q, s (default 0.05)")  # fmt: skip
+    rb.add_argument("--out", default="out/study", help="where robust_direct.{json,md} go")
+    rb.set_defaults(func=run_robust)
     p.set_defaults(func=lambda args: _usage(p))
 
 
 def _usage(p) -> int:
     from hafc_jax.cli.main import UserError
 
-    raise UserError("name a study: prediction or claims (hafc study --help)")
+    raise UserError("name a study: prediction, claims or robust (hafc study --help)")
 
 
 def run_prediction(args) -> int:
@@ -105,4 +127,25 @@ def run_claims(args) -> int:
         md, js = claims.write(table, args.out)
         print(md)
         print(js)
+    return 0
+
+
+def run_robust(args) -> int:
+    from hafc_jax.cli.main import UserError, main
+
+    out = Path(args.results)
+    resume = ["--resume"] if out.exists() else []
+    if main(["sweep", args.spec, "-o", str(out), "--no-progress", *resume]) != 0:
+        return 2
+    if main(["analyze", str(out)]) != 0:
+        return 2
+    from hafc_jax.studies import robust
+
+    try:
+        study = robust.compare(out, min_delay_margin_s=args.min_delay_margin)
+    except (ValueError, KeyError) as exc:
+        raise UserError(str(exc)) from None
+    print(robust.markdown(study))
+    for p in robust.write(study, args.out):
+        print(f"wrote {p}")
     return 0

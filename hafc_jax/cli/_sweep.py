@@ -259,4 +259,18 @@ def run(args) -> int:
         f"{report.n_total} in {report.seconds:.1f} s ({rate_txt}; batch {report.batch_size}, "
         f"first chunk with compile {report.first_chunk_seconds:.1f} s)"
     )
+    if spec.scenarios is not None:
+        _print_robust(out)
     return 0
+
+
+def _print_robust(out: Path) -> None:
+    """The scenario set's summary (cli/_robust.py) after a sweep with [scenarios]."""
+    from hafc_jax.cli._robust import robust_lines
+    from hafc_jax.io import Results
+    from hafc_jax.sweep.robust import file_layout
+
+    with Results(out) as res:
+        layout = file_layout(res)
+        if layout is not None:
+            print("\n".join(robust_lines(res, layout)))

@@ -119,6 +119,11 @@ def _trailing_dims(ds) -> list[str]:
     return [Path(ds.dims[i][0].name).name if ds.dims[i] else f"dim_{i}" for i in range(1, ds.ndim)]
 
 
+def _plain(g) -> bool:
+    """A dimension of one axis named by it (not a zip group, not the scenarios)."""
+    return len(g["axes"]) == 1 and str(g["dim"]) == str(g["axes"][0])
+
+
 def open_sweep(path: str | Path, *, histories: bool = True) -> xr.Dataset:
     """The sweep file at ``path`` as a gridded, lazy ``xarray.Dataset`` (module docstring).
 
@@ -129,14 +134,19 @@ def open_sweep(path: str | Path, *, histories: bool = True) -> xr.Dataset:
         grid, shape = res.grid, tuple(res.shape)
         metric_names, history_names = res.metric_names, res.history_names
         root_attrs = res.attrs()
-    dims = [str(g["dim"]) if len(g["axes"]) > 1 else str(g["axes"][0]) for g in grid]
+    # a dimension is named by its axis; a zip group's (and the scenarios', sweep/scenarios.py)
+    # by its own name, with each axis a coordinate along it
+    dims = [str(g["axes"][0]) if _plain(g) else str(g["dim"]) for g in grid]
     coords: dict[str, xr.Variable] = {}
     variables: dict[str, xr.Variable] = {}
     with open_for_reading(path) as f:
         for g, dim in zip(grid, dims, strict=True):
             axes = [str(a) for a in g["axes"]]
-            if len(axes) == 1:
+            if _plain(g):
                 coords[dim] = xr.Variable(dim, f[axes[0]][...], attrs=_attrs(f[axes[0]]))
+            elif len(axes) == 1:  # one scenario parameter: its values are the dimension's scale
+                coords[dim] = xr.Variable(dim, np.arange(int(g["size"])))
+                coords[axes[0]] = xr.Variable(dim, f[dim][...], attrs=_attrs(f[dim]))
             else:
                 if group_axes(axes) == [dim]:  # a per-axis group swept as one: its stem
                     attrs = {**_attrs(f[axes[0]]), "long_name": field_of(dim).label}

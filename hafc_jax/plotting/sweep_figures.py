@@ -12,6 +12,7 @@ import difflib
 import numpy as np
 
 from .. import parameters as _names
+from ..sweep import robust as _robust
 from ._common import label, symbol
 from .metrics import heatmap, metric_curves
 from .time_history import time_histories
@@ -232,7 +233,13 @@ def readable_label(name: str, comp: str, fallback: str) -> str:
 def _metric_values(res, metric: str) -> tuple[np.ndarray, str]:
     """``(values (n,), label)`` of a metric of the sweep or a variable of its ``analysis/``
     group (``hafc analyze``; e.g. ``plant_delay_margin_s:q``), one component where it has
-    several (``ise:q``; analysis variables are per rate axis p, q, r)."""
+    several (``ise:q``; analysis variables are per rate axis p, q, r). In a sweep with
+    scenarios, ``worst:``, ``mean:``, ``quantile:``, ``binding:`` or ``holds:`` before it is
+    that reduction over the scenarios (sweep/robust.py), every scenario of a design point
+    given its design's value."""
+    head, _, rest = metric.partition(":")
+    if head in _robust.REDUCTIONS and rest:
+        return _reduced_values(res, head, rest)
     name, _, comp = metric.partition(":")
     if name in res.metric_names:
         vals = res.metric(name)
@@ -272,6 +279,43 @@ def _metric_values(res, metric: str) -> tuple[np.ndarray, str]:
     formula = any(ch in short for ch in "_^/=")  # a symbol, not words: left out of a label
     lab = f"{name} ({comp})" + (f"\n{short}" if short and len(short) < 60 and not formula else "")
     return vals[:, RATE_LABELS.index(comp)], readable_label(name, comp, lab)
+
+
+def _reduced_values(res, how: str, metric: str) -> tuple[np.ndarray, str]:
+    layout = _robust.file_layout(res)
+    if layout is None:
+        raise FigureError(
+            f"'{how}:' reduces over a sweep's scenarios; {res.path.name} has no [scenarios]"
+        )
+    vals, lab = _metric_values(res, metric)
+    red = _robust.reduce(layout, vals, res.metric("status"), metric.partition(":")[0])[how]
+    n = layout.n_scenarios
+    words = {"worst": f"worst of {n} scenarios", "mean": f"weighted mean of {n} scenarios",
+             "binding": f"binding scenario (of {n}) by", "holds": f"holds in all {n} scenarios,",
+             "quantile": f"q{100 * layout.quantile:g} of {n} scenarios"}  # fmt: skip
+    first, *more = lab.splitlines() or [metric]
+    label = "\n".join([f"{words[how]}: {first}", *more])
+    return _robust.broadcast(layout, red).astype(np.float64), label
+
+
+def reduced_axes(res, metric: str) -> list[str]:
+    """The scenario axes a reduction (``worst:ise:q``) has reduced over, else []."""
+    if metric.partition(":")[0] not in _robust.REDUCTIONS or _robust.file_layout(res) is None:
+        return []
+    return [str(a) for a in res.grid[-1]["axes"]]
+
+
+def one_per_design(res, combos, metric: str):
+    """The combinations a reduction's figure draws: the first of each design point's selected
+    scenarios (every scenario of a design point holds the same reduced value)."""
+    if not reduced_axes(res, metric):
+        return combos
+    layout = _robust.file_layout(res)
+    if layout is None:
+        return combos
+    combos = np.asarray(combos)
+    _, first = np.unique(combos // layout.n_scenarios, return_index=True)
+    return combos[np.sort(first)]
 
 
 def _metric_choices(res, fields) -> list[str]:
@@ -346,6 +390,7 @@ def _several(res, combos, drawn: list[str], what: str) -> FigureError:
 
 
 def metric_figure(res, combos, *, metric: str = "ise:q", x: str = "", title: str = ""):
+    combos = one_per_design(res, combos, metric)
     y, ylab = _metric_values(res, metric)
     x = x or _default_axes(res, combos, 1)[0]
     if x not in res.axis_names:
@@ -377,7 +422,9 @@ def metric_figure(res, combos, *, metric: str = "ise:q", x: str = "", title: str
         curves,
         x_axis=x,
         ylabel=ylab,
-        title=_title(title, f"{ylab} versus {symbol(x)}", res, combos, [x]),
+        title=_title(
+            title, f"{ylab} versus {symbol(x)}", res, combos, [x, *reduced_axes(res, metric)]
+        ),
         logy=value_scale(metric, sel) == "log",
         failed=failed,
     )
@@ -411,6 +458,7 @@ def heatmap_figure(
     marks=(),
     contour=None,
 ):
+    combos = one_per_design(res, combos, metric)
     z, zlab = _metric_values(res, metric)
     if not x or not y:
         ax_default = _default_axes(res, combos, 2)
@@ -434,7 +482,13 @@ def heatmap_figure(
         x_axis=x,
         y_axis=y,
         zlabel=zlab,
-        title=_title(title, f"{zlab} over {symbol(x)} x {symbol(y)}", res, combos, [x, y]),
+        title=_title(
+            title,
+            f"{zlab} over {symbol(x)} x {symbol(y)}",
+            res,
+            combos,
+            [x, y, *reduced_axes(res, metric)],
+        ),
         log_color=value_scale(metric, grid) == "log",
         failed=failed,
         marks=marks,

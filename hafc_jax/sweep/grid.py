@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..parameters import group_axes
+from .scenarios import SCENARIO_DIM
 from .spec import SpecError, SweepSpec
 
 
@@ -67,6 +68,8 @@ class Grid:
 def expand(spec: SweepSpec) -> Grid:
     """The spec's grid: dimensions in declaration order, zipped groups at their first axis."""
     group_of = {n: g for g in spec.zip for n in g}
+    scenario = tuple(spec.scenarios.axes) if spec.scenarios else ()
+    group_of.update({n: scenario for n in scenario})  # the last dimension, "scenario"
     dims: list[GridDim] = []
     placed: set[str] = set()
     for axis in spec.axes:
@@ -75,6 +78,8 @@ def expand(spec: SweepSpec) -> Grid:
         group = group_of.get(axis.name, (axis.name,))
         shown = group_axes(group)  # a per-axis group's members by its stem
         name = shown[0] if len(shown) == 1 else "zip_" + "_".join(shown)
+        if scenario and tuple(group) == scenario:
+            name = SCENARIO_DIM
         dims.append(GridDim(name=name, axes=tuple(group), size=len(axis.values)))
         placed.update(group)
     values = {}

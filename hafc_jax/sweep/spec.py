@@ -19,6 +19,10 @@ bounds, flight condition, damage case: the axis names are ``RunParams`` field na
     eta = {linspace = [0.0, 1.0, 5]}
     seed = 0                         # a scalar is a one-value axis
 
+    [scenarios]                      # optional: every grid point runs every scenario, one
+    damage_case = [0, 4]             # more dimension, the last (sweep/scenarios.py; its
+    eas_kt = [80.0, 130.0]           # reductions: sweep/robust.py)
+
     [output]
     histories = true                 # store decimated time histories (false: metrics only)
     history_stride = 1               # keep every n-th saved sample on top of the config's own
@@ -53,6 +57,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from .. import parameters as names
 from .._textfile import loads_toml, read_text
+from .scenarios import ScenarioError, ScenarioSet, parse_scenarios
 
 # The run parameters (hafc_jax/parameters.py: one list for the spec, the closed loop, the
 # files and the plots). The spec is validated before the closed loop (JAX) is imported.
@@ -63,7 +68,9 @@ FLOAT_AXES = names.FLOAT_FIELDS
 GROUP_AXES = names.AXIS_GROUPS
 DAMAGE_CASES = names.DAMAGE_CASES
 
-_TOP_KEYS = ("name", "description", "base", "zip", "overrides", "grid", "output", "figure")
+_TOP_KEYS = (
+    "name", "description", "base", "zip", "overrides", "grid", "scenarios", "output", "figure",
+)  # fmt: skip
 
 
 class SpecError(ValueError):
@@ -115,6 +122,8 @@ class SweepSpec(_Frozen):
     output: OutputSpec = OutputSpec()
     figures: tuple[FigureSpec, ...] = ()
     source_toml: str = ""
+    # the [scenarios] table (sweep/scenarios.py): its axes are the last of ``axes``, zipped
+    scenarios: ScenarioSet | None = None
 
     @property
     def axis_names(self) -> tuple[str, ...]:
@@ -140,7 +149,7 @@ class SweepSpec(_Frozen):
             "axes": [a.model_dump() for a in self.axes],
             "zip": [list(g) for g in self.zip],
             "output": _output_identity(self.output),
-        }
+        } | ({"scenarios": self.scenarios.model_dump()} if self.scenarios else {})
 
 
 def _output_identity(output: OutputSpec) -> dict[str, Any]:
@@ -318,6 +327,17 @@ def parse_spec(data: dict[str, Any], *, where: str = "", source_toml: str = "") 
         axes.append(
             Axis(name=name, values=_axis_values(name, raw, prefix), integer=name in INT_AXES)
         )
+    scenarios = None
+    if "scenarios" in data:  # one more dimension, the last: every design point runs them all
+        try:
+            scenarios = parse_scenarios(data["scenarios"], tuple(a.name for a in axes))
+        except ScenarioError as exc:
+            raise SpecError(f"{prefix}{exc}") from None
+        for name, vals in zip(scenarios.axes, scenarios.values, strict=True):
+            integer = names.field_of(name).integer
+            axes.append(Axis(name=name, values=vals, integer=integer))
+        if len(scenarios.axes) > 1:
+            groups.append(list(scenarios.axes))
     seen: set[str] = set()
     lengths = {a.name: len(a.values) for a in axes}
     for g in groups:
@@ -371,6 +391,7 @@ def parse_spec(data: dict[str, Any], *, where: str = "", source_toml: str = "") 
         output=output,
         figures=figs,
         source_toml=source_toml,
+        scenarios=scenarios,
     )
 
 
