@@ -19,7 +19,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 from playwright.sync_api import sync_playwright
-from test_explore_dataset import write_tune_file
+from test_explore_dataset import SCENARIO_SPEC, write_tune_file
 from test_io_hdf5 import SPEC
 from test_sweep_fake import run_fake_sweep
 
@@ -64,8 +64,11 @@ def reports(tmp_path_factory, linear_analysed_sweep):
             {"limits": {"min_delay_margin_s": 0.0525}, "spec_limits": {"min_delay_margin_s": 0.05},
              "rounds": []}
         )  # fmt: skip
+    scenario = d / "scenario.h5"  # a [scenarios] list: the robust columns (issue 19)
+    run_fake_sweep(scenario, SCENARIO_SPEC, batch_size=7)
     out = {}
-    for name, src in (("linear", linear_analysed_sweep), ("fake", fake), ("tune", tune)):
+    for name, src in (("linear", linear_analysed_sweep), ("fake", fake), ("tune", tune),
+                      ("scenario", scenario)):  # fmt: skip
         html = d / f"{name}.html"
         assert main(["report", str(src), "-o", str(html)]) == 0
         out[name] = (src, html)
@@ -124,6 +127,25 @@ def test_another_quantity_redraws_the_map_with_the_files_values(browser, reports
         hf = f["hf_fraction"][...]
     np.testing.assert_array_equal(np.array(cells["v"], float), hf[np.array(cells["combination"])])
     assert not np.array_equal(before, _map_pixels(page)), "the map did not change"
+    assert not errors, errors
+    page.close()
+
+
+def test_a_scenario_files_worst_case_map_holds_the_max_over_its_scenarios(browser, reports):
+    src, html = reports["scenario"]
+    page, errors, _ = _ready(browser, html)
+    page.locator("select").first.select_option("worst:ise:q")
+    page.wait_for_function(
+        "() => Bokeh.documents[0].get_model_by_name('map').title.text.startsWith('worst:ise:q')"
+    )
+    cells = _cell_values(page)
+    with h5py.File(src, "r") as f:
+        ise = f["ise"][:, 1]
+        assert np.all(f["status"][...] == 0)
+        n_s = f["scenario"].shape[0]
+    worst = ise.reshape(-1, n_s).max(axis=1)  # every scenario ok: the largest pitch ISE
+    combos = np.array(cells["combination"])
+    np.testing.assert_array_equal(np.array(cells["v"], float), worst[combos // n_s])
     assert not errors, errors
     page.close()
 

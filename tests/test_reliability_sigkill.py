@@ -120,7 +120,7 @@ def state_after_kill(path: Path) -> str:
         return "no file yet" + (" (a .partial)" if partial.exists() else "")
     with h5py.File(path, "r", swmr=True) as f:
         done = f["done"][...]
-        written = np.isfinite(f["param_gamma"][...])
+        written = np.isfinite(f["param_gamma_q"][...])
     if (written & (done == 0)).any():
         return f"rows written but not marked done, {int(done.sum())}/{N} done"
     return f"{int(done.sum())}/{N} done"

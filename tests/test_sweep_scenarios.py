@@ -175,7 +175,7 @@ def test_the_robust_map_draws_the_reduction_and_analyze_runs_every_scenario(file
         combos = one_per_design(res, np.arange(res.n), "worst:ise:q")
         assert combos.tolist() == [0, 5, 10]  # the first scenario of each design point
         z, label = _metric_values(res, "worst:ise:q")
-        assert label.startswith("worst of 5 scenarios")
+        assert label.startswith("worst of 4 scenarios")  # the one without a trim left out
         red = robust.reduce(layout, res.metric("ise")[:, 1], res.metric("status"), "ise")
         np.testing.assert_array_equal(z[combos], red["worst"])
     png = tmp_path / "worst.png"

@@ -67,7 +67,7 @@ def test_analysis_variable_values_title_and_scale(analysed):
     _, out = analysed
     with h5py.File(out, "r") as f:
         dm = f["analysis/plant_delay_margin_s"][:, 1]
-        eta, mu, gam = f["param_eta"][...], f["param_mu"][...], f["param_gamma"][...]
+        eta, mu, gam = f["param_eta_q"][...], f["param_mu_q"][...], f["param_gamma_q"][...]
     with Results(out) as res:
         fig = figure(res, "metric", select_text=["eta=0,mu=0.5"], metric="plant_delay_margin_s:q")
         ax = fig.axes[0]
@@ -147,7 +147,7 @@ def test_rootlocus_says_which_combination(analysed, capsys):
     assert main(["plot", str(out), "--kind", "rootlocus", "--select", "mu=0.5,eta=0"]) == 0
     text = capsys.readouterr().out
     with h5py.File(out, "r") as f:
-        g, mu, eta = f["param_gamma"][...], f["param_mu"][...], f["param_eta"][...]
+        g, mu, eta = f["param_gamma_q"][...], f["param_mu_q"][...], f["param_eta_q"][...]
     c = int(np.flatnonzero((mu == 0.5) & (eta == 0) & (g == 1000.0))[0])
     assert f"combination {c} (gamma = 1000, mu = 0.5, eta = 0)" in text
     assert "highest gamma" in text
@@ -179,7 +179,7 @@ def test_main_job_pipeline_and_its_best(analysed, capsys):
         ise, st = f["ise"][:, 1], f["status"][...]
         dm = f["analysis/plant_delay_margin_s"][:, 1]
         stable = f["analysis/plant_closed_loop_stable"][:, 1]
-        gam, mu = f["param_gamma"][...], f["param_mu"][...]
+        gam, mu = f["param_gamma_q"][...], f["param_mu_q"][...]
     keep = (st == 0) & (stable == 1) & (dm >= required)
     assert 0 < keep.sum() < len(keep)  # the requirement decides something here
     c = int(np.flatnonzero(keep)[np.argmin(ise[keep])])
@@ -190,6 +190,9 @@ def test_main_job_pipeline_and_its_best(analysed, capsys):
     assert summary["best_unconstrained"]["ise_q"] <= b["ise_q"]
     assert summary["run"]["duration_s"] == 1.5 and summary["run"]["grid"]["mu"] == [0, 0.1, 1]
     assert f"Gamma = {gam[c]:g}, mu = {mu[c]:g} (combination {c})" in text
+    with h5py.File(p["map"], "r") as f:  # roll and yaw beside the ranked pitch (issue 22)
+        assert (b["ise_p"], b["ise_r"]) == (f["ise"][c, 0], f["ise"][c, 2])
+    assert f"(roll {b['ise_p']:.3g}, yaw {b['ise_r']:.3g})" in text
     assert "delay margin >= 200 ms" in text
 
 
@@ -201,7 +204,7 @@ def test_bode_and_nyquist_mark_the_stored_margins(analysed, capsys):
     d, out = analysed
     sel = ["gamma=1000,mu=0.5,eta=0"]
     with h5py.File(out, "r") as f:
-        g, mu, eta = f["param_gamma"][...], f["param_mu"][...], f["param_eta"][...]
+        g, mu, eta = f["param_gamma_q"][...], f["param_mu_q"][...], f["param_eta_q"][...]
         c = int(np.flatnonzero((g == 1000) & (mu == 0.5) & (eta == 0))[0])
         a = f["analysis"]
         wc = a["plant_gain_crossover_freq"][c, 1]

@@ -51,7 +51,8 @@ def best_combinations(res, fields: dict, delay_margin_s: float) -> dict:
     ok run; each as a dict of its axes, metrics and predicted margin (None where none)."""
     done = res.done
     status = res.metric("status")
-    ise = res.metric("ise")[:, PITCH]
+    ise3 = res.metric("ise")
+    ise = ise3[:, PITCH]
     hf = res.metric("hf_fraction")
     dm = np.asarray(fields["plant_delay_margin_s"])[:, PITCH]
     stable = np.asarray(fields["plant_closed_loop_stable"])[:, PITCH] == 1
@@ -66,6 +67,8 @@ def best_combinations(res, fields: dict, delay_margin_s: float) -> dict:
             "combination": c,
             **{a: float(res.param(a)[c]) for a in res.axis_names},
             "ise_q": float(ise[c]),
+            "ise_p": float(ise3[c, 0]),  # roll and yaw beside the ranked pitch (issue 22)
+            "ise_r": float(ise3[c, 2]),
             "hf_fraction": float(hf[c]),
             "predicted_delay_margin_s": float(dm[c]),
             "closed_loop_stable": bool(stable[c]),
@@ -87,8 +90,8 @@ def _line(b: dict | None) -> str:
     dm_txt = f"{dm * 1e3:.0f} ms" if np.isfinite(dm) else "inf"
     return (
         f"Gamma = {b['gamma']:g}, mu = {b['mu']:g} (combination {b['combination']}): pitch ISE "
-        f"{b['ise_q']:.3g} (rad/s)^2 s, HF {b['hf_fraction']:.3f}, predicted delay margin "
-        f"{dm_txt}"
+        f"{b['ise_q']:.3g} (rad/s)^2 s (roll {b['ise_p']:.3g}, yaw {b['ise_r']:.3g}), HF "
+        f"{b['hf_fraction']:.3f}, predicted delay margin {dm_txt}"
     )
 
 

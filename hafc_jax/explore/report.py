@@ -138,7 +138,7 @@ def _grid_labels(ds, grid_dims: list[str]) -> tuple[dict[str, list[str]], list[s
     labels, axes = {}, []
     for d in grid_dims:
         members = [a for a in ds.coords if ds[a].dims == (d,) and a != d]
-        if d.startswith("zip_") and members:
+        if members:  # a zip group, or the scenarios (sweep/scenarios.py)
             vals = [_labels(ds[a].values) for a in members]
             labels[d] = [
                 ", ".join(f"{a}={v[i]}" for a, v in zip(members, vals, strict=True))
@@ -168,6 +168,33 @@ def _flat_arrays(ds, grid_dims: list[str], axes: list[str]) -> tuple[dict, list[
         flat[f"param:{a}"] = np.asarray(cols[a], np.float64)
     flat.update({k: cols[k] for k in names})
     return flat, names
+
+
+# the quantities a scenario file's page also reduces over its scenarios (sweep/robust.py)
+ROBUST_QUANTITIES = ("ise:q", "ise:p", "ise:r", "hf_fraction", "plant_delay_margin_s:q")
+ROBUST_SHOWN = ("worst", "mean", "binding")
+
+
+def _robust_columns(path: Path, flat: dict, names: list[str]) -> list[str]:
+    """For a sweep with scenarios: ``worst:``, ``mean:`` and ``binding:`` columns of the main
+    quantities (each combination given its design point's value: the map over the design axes
+    is the robust map, whichever scenario is sliced), added to ``flat``; their names. Scenarios
+    that no design point survives are left out (as in the figures and ``hafc inspect``)."""
+    from ..io import Results
+    from ..sweep import robust
+
+    with Results(path) as res:
+        layout = robust.file_layout(res)
+    if layout is None:
+        return []
+    added = []
+    lost = robust.lost(layout, flat["status"])  # no design point survives them: left out
+    for q in (q for q in ROBUST_QUANTITIES if q in names):
+        red = robust.reduce(layout, flat[q], flat["status"], q.partition(":")[0], skip=lost)
+        for how in ROBUST_SHOWN:
+            flat[f"{how}:{q}"] = robust.broadcast(layout, red[how]).astype(np.float64)
+            added.append(f"{how}:{q}")
+    return added
 
 
 def _controls(names: list[str], grid_dims: list[str], labels: dict[str, list[str]]) -> dict:
@@ -275,6 +302,7 @@ def _sweep_layout(path: Path):
     grid_dims = list(ds["done"].dims)
     labels, axes = _grid_labels(ds, grid_dims)
     flat, names = _flat_arrays(ds, grid_dims, axes)
+    names += _robust_columns(path, flat, names)
     if not names:
         raise ValueError(f"{path} has no per-combination quantity to draw")
     flat_src = ColumnDataSource(flat, name="flat")

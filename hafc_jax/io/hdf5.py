@@ -166,6 +166,12 @@ def _fill(dtype: str):
     return 0
 
 
+def _preallocate(ds: h5py.Dataset, fill) -> None:
+    """Write every chunk of ``ds`` with ``fill`` now (``Layout.preallocate``): one low-level
+    write of the whole dataset, not a row write (``Dataset.__setitem__``) of the file's data."""
+    ds.id.write(h5py.h5s.ALL, h5py.h5s.ALL, np.full(ds.shape, fill, dtype=ds.dtype))
+
+
 def _scale(f: h5py.File, name: str, data, **kw) -> h5py.Dataset:
     ds = f.create_dataset(name, data=data, **kw)
     ds.make_scale(name)
@@ -206,7 +212,7 @@ def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size:
             )
             ds.dims[0].attach_scale(comb)
             if layout.preallocate:
-                ds[...] = np.full(layout.n, -1, np.int32)
+                _preallocate(ds, -1)
 
         def create(fl: FieldLayout, compress: bool):
             row = int(np.prod(fl.shape, dtype=np.int64)) * np.dtype(fl.dtype).itemsize
@@ -235,7 +241,7 @@ def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size:
                 ds.attrs["units"] = _UNITS[base]
             _gradient_attrs(ds, fl.name, attrs)
             if layout.preallocate:
-                ds[...] = np.full(ds.shape, _fill(fl.dtype), dtype=fl.dtype)
+                _preallocate(ds, _fill(fl.dtype))
             return ds
 
         for fl in layout.params:
@@ -248,7 +254,7 @@ def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size:
             "done", shape=(layout.n,), dtype="uint8", fillvalue=0, chunks=(min(layout.n, 65536),)
         )
         if layout.preallocate:
-            done[...] = np.zeros(layout.n, np.uint8)
+            _preallocate(done, 0)
         done.dims[0].attach_scale(comb)
         done.attrs["long_name"] = "1 where the combination's outputs are written (crash-safe)"
 
@@ -670,9 +676,10 @@ def _read(f: h5py.File, name: str, path: Path, sel=Ellipsis) -> np.ndarray:
 
 def _columns(f: h5py.File, axis: str) -> tuple[str, ...]:
     """The param columns holding an axis: its own, or a per-axis group's three members."""
-    if PARAM_PREFIX + axis in f or axis not in AXIS_GROUPS:
+    members = AXIS_GROUPS.get(axis, ())
+    if PARAM_PREFIX + axis in f or not any(PARAM_PREFIX + m in f for m in members):
         return (axis,)
-    return AXIS_GROUPS[axis]
+    return members
 
 
 def _damaged(path: Path, what: str) -> ResultsFileError:

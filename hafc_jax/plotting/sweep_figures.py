@@ -236,7 +236,8 @@ def _metric_values(res, metric: str) -> tuple[np.ndarray, str]:
     several (``ise:q``; analysis variables are per rate axis p, q, r). In a sweep with
     scenarios, ``worst:``, ``mean:``, ``quantile:``, ``binding:`` or ``holds:`` before it is
     that reduction over the scenarios (sweep/robust.py), every scenario of a design point
-    given its design's value."""
+    given its design's value; scenarios that no design point survives are left out (the label
+    counts those kept; ``hafc inspect`` names the others)."""
     head, _, rest = metric.partition(":")
     if head in _robust.REDUCTIONS and rest:
         return _reduced_values(res, head, rest)
@@ -288,10 +289,12 @@ def _reduced_values(res, how: str, metric: str) -> tuple[np.ndarray, str]:
             f"'{how}:' reduces over a sweep's scenarios; {res.path.name} has no [scenarios]"
         )
     vals, lab = _metric_values(res, metric)
-    red = _robust.reduce(layout, vals, res.metric("status"), metric.partition(":")[0])[how]
-    n = layout.n_scenarios
+    status = res.metric("status")
+    lost = _robust.lost(layout, status)  # scenarios no design point survives: named, left out
+    red = _robust.reduce(layout, vals, status, metric.partition(":")[0], skip=lost)[how]
+    n = layout.n_scenarios - int(lost.sum()) - int(_robust.excluded(layout, status).sum())
     words = {"worst": f"worst of {n} scenarios", "mean": f"weighted mean of {n} scenarios",
-             "binding": f"binding scenario (of {n}) by", "holds": f"holds in all {n} scenarios,",
+             "binding": f"binding scenario (of {n})", "holds": f"holds in all {n} scenarios",
              "quantile": f"q{100 * layout.quantile:g} of {n} scenarios"}  # fmt: skip
     first, *more = lab.splitlines() or [metric]
     label = "\n".join([f"{words[how]}: {first}", *more])
@@ -334,6 +337,8 @@ def _metric_choices(res, fields) -> list[str]:
 def is_fraction(metric: str) -> bool:
     """Metrics bounded in [0, 1] (or flags), drawn on a linear scale."""
     name = metric.partition(":")[0]
+    if name in ("binding", "holds"):  # a scenario index, a flag (sweep/robust.py)
+        return True
     return "fraction" in name or name.endswith("closed_loop_stable") or name == "status"
 
 
