@@ -197,9 +197,16 @@ def wait_idle(client, timeout=120.0):
     def executing(dask_worker):
         return len(dask_worker.state.executing) + len(dask_worker.state.long_running)
 
+    from distributed.comm.core import CommClosedError
+
     deadline = time.monotonic() + timeout
+    busy = None
     while time.monotonic() < deadline:
-        busy = client.run(executing)
+        try:
+            busy = client.run(executing)
+        except CommClosedError:  # a worker died as we asked (its nanny restarts it): ask again
+            time.sleep(0.2)
+            continue
         if not any(busy.values()):
             return
         time.sleep(0.2)
