@@ -118,8 +118,9 @@ def batch_params(config, n: int) -> RunParams:
     mu = np.where(i % 2 == 0, 0.0, 0.1)
     lam = np.where(i % 3 == 0, 0.0, 1.0)
     leaves = {k: jnp.full((n,), v, dtype=v.dtype) for k, v in base._asdict().items()}
-    leaves.update(gamma=jnp.asarray(gamma), r=jnp.asarray(r), mu=jnp.asarray(mu))
-    leaves.update(dict.fromkeys(("lam_p", "lam_q", "lam_r"), jnp.asarray(lam)))
+    leaves.update(r=jnp.asarray(r))
+    for stem, v in (("gamma", gamma), ("mu", mu), ("lam", lam)):  # per axis: the three alike
+        leaves.update(dict.fromkeys((f"{stem}_p", f"{stem}_q", f"{stem}_r"), jnp.asarray(v)))
     return RunParams(**leaves)
 
 
