@@ -98,18 +98,6 @@ AXIS_GROUPS = {
 GROUP_OF = {member: stem for stem, group in AXIS_GROUPS.items() for member in group}
 
 
-def group_axes(axes) -> list[str]:
-    """Axis names with each run of a per-axis group's three members (in order) as its stem:
-    ``[gamma_p, gamma_q, gamma_r, mu]`` -> ``[gamma, mu]`` (the spec's ``gamma = [...]``)."""
-    axes, out, i = [str(a) for a in axes], [], 0
-    stem_of = {members: stem for stem, members in AXIS_GROUPS.items()}
-    while i < len(axes):
-        stem = stem_of.get(tuple(axes[i : i + 3]))
-        out.append(stem or axes[i])
-        i += 3 if stem else 1
-    return out
-
-
 def field_of(name: str) -> Field:
     """The ``Field`` of a run parameter, or of a per-axis group's stem (``gamma``: the group's
     rule, unit and symbol, with the label of its members less the axis)."""

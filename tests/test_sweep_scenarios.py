@@ -159,6 +159,10 @@ def test_the_sweep_names_the_excluded_scenario_and_the_robust_best(files, capsys
         ("list = [{damage_case = 4}, {eas_kt = 90.0}]", "does not set"),
         ("list = [{damage_case = 4}, {damage_case = 4}]", "appears twice"),
         ("damage_case = [0]\nquantile = 2.0", "quantile must be a number in [0, 1]"),
+        (  # refused before the product is made
+            f"seed = {list(range(400))}\neas_kt = {[60.0 + 0.1 * i for i in range(300)]}",
+            "120,000 scenarios, more than 100,000",
+        ),
     ],
 )
 def test_bad_scenario_tables_are_one_line_errors(scenarios, says):

@@ -36,7 +36,6 @@ from hafc_jax.io.hdf5 import (
     as_text,
     open_for_reading,
 )
-from hafc_jax.parameters import field_of, group_axes
 
 ANALYSIS_GROUP = "analysis"
 _SCALES = ("combination", "rate", "root", "coef")
@@ -148,11 +147,7 @@ def open_sweep(path: str | Path, *, histories: bool = True) -> xr.Dataset:
                 coords[dim] = xr.Variable(dim, np.arange(int(g["size"])))
                 coords[axes[0]] = xr.Variable(dim, f[dim][...], attrs=_attrs(f[dim]))
             else:
-                if group_axes(axes) == [dim]:  # a per-axis group swept as one: its stem
-                    attrs = {**_attrs(f[axes[0]]), "long_name": field_of(dim).label}
-                    coords[dim] = xr.Variable(dim, f[axes[0]][...], attrs=attrs)
-                else:
-                    coords[dim] = xr.Variable(dim, np.arange(int(g["size"])))
+                coords[dim] = xr.Variable(dim, np.arange(int(g["size"])))
                 for a in axes:
                     coords[a] = xr.Variable(dim, f[a][...], attrs=_attrs(f[a]))
         per_combination = (

@@ -20,7 +20,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..parameters import AXIS_GROUPS, GROUP_OF, group_axes
+from ..parameters import AXIS_GROUPS, GROUP_OF
 from .lock import LockedError, WriterLock, live_writer, read_holder
 from .superblock import SuperblockError, clear_status_flags, read_superblock
 
@@ -566,19 +566,17 @@ class Results:
 
     @property
     def axes(self) -> dict[str, np.ndarray]:
-        """Grid axis name -> its values along its dimension (a per-axis group swept as one,
-        ``gamma = [...]``, is its stem: ``axis_names``)."""
-        out = {}
-        for g in self.grid:
-            for a, stored in zip(group_axes(g["axes"]), _stored_axes(g), strict=True):
-                out[a] = _read(self._f, stored, self.path)
-        return out
+        """Grid axis name -> its values along its dimension (a per-axis group swept as one
+        axis, ``gamma = [...]``, is named by its stem)."""
+        return {
+            a: _read(self._f, a if len(g["axes"]) > 1 else g["dim"], self.path)
+            for g in self.grid
+            for a in g["axes"]
+        }
 
     @property
     def axis_names(self) -> list[str]:
-        """The grid's axes; the three members of a per-axis group swept together (the spec's
-        ``gamma = [...]`` zips gamma_p, gamma_q, gamma_r) as the group's stem."""
-        return [a for g in self.grid for a in group_axes(g["axes"])]
+        return [a for g in self.grid for a in g["axes"]]
 
     @property
     def metric_names(self) -> list[str]:
@@ -649,15 +647,6 @@ class Results:
 
     def values_at(self, combos) -> dict[str, np.ndarray]:
         return {a: self.param(a)[np.asarray(combos)] for a in self.axis_names}
-
-
-def _stored_axes(g) -> list[str]:
-    """The datasets holding a dimension's values, one per ``group_axes`` name."""
-    axes = [str(a) for a in g["axes"]]
-    if len(axes) == 1:
-        return [str(g["dim"])]
-    shown = group_axes(axes)
-    return [AXIS_GROUPS[a][0] if a in AXIS_GROUPS and a not in axes else a for a in shown]
 
 
 # Root attributes a reader needs (docs/hdf5.md, "Root attributes").

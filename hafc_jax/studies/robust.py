@@ -65,7 +65,10 @@ def compare(path: str | Path, *, min_delay_margin_s: float = 0.05, nominal=None)
     ok = (st == 0) & (dm2 >= min_delay_margin_s)
     single_ok = ok[:, s_nom]
     robust_ok = np.all(ok[:, ~skip], axis=1)
-    worst_ise = np.where(st[:, ~skip] == 0, ise2[:, ~skip], np.inf).max(axis=1)
+    # the worst case over the kept scenarios (a diverged one the worst): sweep/robust.py's
+    worst_ise = robust.reduce(layout, ise, status, "ise", skip=skip)["worst"].reshape(D)
+    worst_dm = robust.reduce(layout, dm, status, "plant_delay_margin_s", skip=skip)["worst"]
+    worst_dm = worst_dm.reshape(D)
     picks = {}
     if single_ok.any():
         picks["single_case"] = int(np.flatnonzero(single_ok)[np.argmin(ise2[single_ok, s_nom])])
@@ -85,7 +88,7 @@ def compare(path: str | Path, *, min_delay_margin_s: float = 0.05, nominal=None)
             "design": {a: float(v[d]) for a, v in design.items()},
             "nominal_ise_q": float(ise2[d, s_nom]),
             "worst_ise_q": float(worst_ise[d]),
-            "worst_dm_q_s": float(np.min(np.where(st[d, ~skip] == 0, dm2[d, ~skip], -np.inf))),
+            "worst_dm_q_s": float(worst_dm[d]),
             "violated_in": viol,
             "per_scenario": [
                 {

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..parameters import group_axes
 from .scenarios import SCENARIO_DIM
 from .spec import SpecError, SweepSpec
 
@@ -76,8 +75,7 @@ def expand(spec: SweepSpec) -> Grid:
         if axis.name in placed:
             continue
         group = group_of.get(axis.name, (axis.name,))
-        shown = group_axes(group)  # a per-axis group's members by its stem
-        name = shown[0] if len(shown) == 1 else "zip_" + "_".join(shown)
+        name = axis.name if len(group) == 1 else "zip_" + "_".join(group)
         if scenario and tuple(group) == scenario:
             name = SCENARIO_DIM
         dims.append(GridDim(name=name, axes=tuple(group), size=len(axis.values)))

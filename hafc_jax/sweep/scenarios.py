@@ -30,6 +30,7 @@ from pydantic import BaseModel, ConfigDict
 from .. import parameters as names
 
 SCENARIO_DIM = "scenario"
+MAX_SCENARIOS = 100_000  # a scenario set is what every design point runs: checked before it is made
 _KEYS = ("list", "weights", "quantile")
 
 
@@ -100,6 +101,12 @@ def parse_scenarios(raw: Any, grid_axes: tuple[str, ...], where: str = "scenario
             if not vs:
                 raise ScenarioError(f"{where}.{a} is empty")
             lists.append([_value(a, x, where) for x in vs])
+        n = math.prod(len(v) for v in lists)
+        if n > MAX_SCENARIOS:  # refused before the product is made
+            raise ScenarioError(
+                f"{where}: {n:,} scenarios, more than {MAX_SCENARIOS:,}; sweep the rest as "
+                "[grid] axes"
+            )
         table = list(itertools.product(*lists))
     clash = [a for a in axes if a in grid_axes or names.GROUP_OF.get(a) in grid_axes
              or any(m in grid_axes for m in names.AXIS_GROUPS.get(a, ()))]  # fmt: skip
