@@ -9,6 +9,7 @@ by simulation.
 from __future__ import annotations
 
 import json
+import sys
 
 
 def add_parser(subparsers) -> None:
@@ -65,7 +66,7 @@ def run(args) -> int:
 
     from ..io.tune_store import TuneWriter
     from ..sweep.budget import BudgetError, check_writable
-    from ..tuning.tuner import check, needs_horizon, objective_map, tune
+    from ..tuning.tuner import check, needs_horizon, objective_map, scenarios_of, tune
     from ._grad import load
     from .main import UserError
 
@@ -92,6 +93,13 @@ def run(args) -> int:
 
     with TuneWriter(out, spec, overwrite=args.overwrite) as w:
         try:
+            scen = scenarios_of(spec)
+            if scen:
+                for lb in scen.excluded:
+                    print(f"hafc tune: scenario {lb} does not trim: left out", file=sys.stderr)
+                w.write_json("scenarios", list(scen.labels))
+                w.write_json("excluded", list(scen.excluded))
+                w.write_json("reduce", spec.tune.reduce)
             res = tune(spec, store=w, progress=not args.no_progress)
         except ConfigError as exc:  # e.g. verify on a horizon too short for its check
             w.close()  # refused: nothing is left behind (the file, the folder made for it)
@@ -106,7 +114,7 @@ def run(args) -> int:
         summary = {"file": str(out), "best": best, "iterations": res["calls"],
                    "starts": res["starts"]}  # fmt: skip
         if best is not None and not args.no_check:
-            summary["check"] = check(spec, best["params"])
+            summary["check"] = check(spec, best["params"], scen=scen)
             w.write_json("check", summary["check"])
         if spec.tune.map and len(spec.names) == 2:
             w.write_map(objective_map(spec, spec.tune.map))
@@ -121,8 +129,35 @@ def run(args) -> int:
         return 1
     head = ", ".join(f"{n} = {v:.6g}" for n, v in best["params"].items())
     print(f"best feasible: {head}: objective {best['objective']:.6g}")
+    worst = " (the worst over the scenarios; objective: their " + spec.tune.reduce + ")"
+    if scen:
+        print(f"over {scen.size} scenarios{worst}")
     for q, v in best["quantities"].items():
         print(f"  {q} = {v:.6g}")
-    for k, v in summary.get("check", {}).items():
+    chk = dict(summary.get("check", {}))
+    table = chk.pop("scenarios", None)
+    for k, v in chk.items():
         print(f"  check {k}: {v}")
+    for line in scenario_lines(best.get("scenarios"), table):
+        print(line)
     return 0
+
+
+def scenario_lines(rows: list[dict] | None, checked: list[dict] | None) -> list[str]:
+    """The answer at every scenario: one line each (its quantities in the search, and the
+    check's bracket and verdict at the constraint's delay where it ran)."""
+    if not rows:
+        return []
+    out = ["per scenario:"]
+    for k, r in enumerate(rows):
+        vals = ", ".join(f"{q} {v:.4g}" for q, v in r.items() if q not in ("scenario", "status"))
+        line = f"  {r['scenario']}: status {r['status']}, {vals}"
+        c = (checked or [{}] * len(rows))[k]
+        if "bisected_lo_s" in c:
+            held = "stable" if c["stable_at_min_delay"] else "NOT stable"
+            line += (f"; simulated margin in [{c['bisected_lo_s']:.4g}, {c['bisected_hi_s']:.4g}]"
+                     f" s, {held} at the constraint's delay")  # fmt: skip
+            if c["check_disagrees"]:
+                line += " (the bisection and the run at the limit disagree)"
+        out.append(line)
+    return out

@@ -6,7 +6,12 @@ Layout (attrs ``kind = "hafc-tune"``, ``spec_toml``, ``names``, ``coords``, ``qu
 - ``iterates/``: datasets with the iteration first, grown by one row per iteration and flushed:
   ``x (T, N, n)`` coordinates, ``params (T, N, n)``, ``objective (T, N)``, ``quantities
   (T, N, k)``, ``violation (T, N, c)`` (normalised constraints, feasible <= 0), ``lagrangian``,
-  ``grad_norm``, ``status``, ``feasible``, ``multipliers (T, N, c)``, ``seconds (T,)``;
+  ``grad_norm``, ``status``, ``feasible``, ``multipliers (T, N, c)``, ``seconds (T,)``; with
+  a ``[scenarios]`` set (tuning/scenarios.py) ``objective`` is the reduced one, ``quantities``
+  the worst over the scenarios, ``violation`` and ``multipliers`` have a column per constraint
+  and scenario (constraint-major), and ``scenario_quantities (T, N, S, k)`` and
+  ``scenario_status (T, N, S)`` keep every scenario; attrs ``scenarios`` (labels, JSON),
+  ``excluded`` (the set's scenarios that do not trim) and ``reduce``;
 - ``best`` (attrs, JSON ``best``), ``verify`` (JSON: each check by simulation of ``[tune]
   verify``, its limit, point and verdict, and the limits in use at the end against the
   spec's) and ``check`` (attrs, JSON ``check``): written at the end;
@@ -24,7 +29,8 @@ import numpy as np
 
 KIND = "hafc-tune"
 _ROW_KEYS = ("x", "params", "objective", "quantities", "violation", "lagrangian", "grad_norm",
-             "status", "feasible", "multipliers", "seconds")  # fmt: skip
+             "status", "feasible", "multipliers", "seconds",
+             "scenario_quantities", "scenario_status")  # fmt: skip
 
 
 class TuneWriter:
@@ -50,7 +56,7 @@ class TuneWriter:
         self.path = path
 
     def append(self, row: dict) -> None:
-        for k in _ROW_KEYS:
+        for k in (k for k in _ROW_KEYS if k in row):
             v = np.asarray(row[k])
             if v.dtype == bool:
                 v = v.astype(np.int8)
@@ -106,7 +112,8 @@ def read_tune(path: str | Path) -> dict:
             if f.attrs.get("kind", "") != KIND:
                 raise ResultsFileError(f"{path} is not a tune file")
             out = {k: (json.loads(v) if k in ("names", "coords", "quantities", "constraints",
-                                              "limits", "best", "check", "verify") else v)
+                                              "limits", "best", "check", "verify", "scenarios",
+                                              "excluded", "reduce") else v)
                    for k, v in f.attrs.items()}  # fmt: skip
             out["iterates"] = {k: np.asarray(d) for k, d in f["iterates"].items()}
             if "map" in f:

@@ -123,17 +123,20 @@ def diverged(cfg, traj):
     return (status != 0) | ~(late <= early)
 
 
-def delay_bisection(gammas, iterations=7, lo=1e-4, hi=None, cfg=None):
+def delay_bisection(gammas, iterations=7, lo=1e-4, hi=None, cfg=None, rows=None):
     """Batched bisection in log(delay); returns (lo, hi) brackets per Gamma and the trace. A
-    Gamma is a number (the three axes) or three (p, q, r)."""
+    Gamma is a number (the three axes) or three (p, q, r); ``rows``: other run parameters per
+    Gamma (e.g. a scenario's damage case and speed)."""
     cfg = cfg or study_config()
     n = len(gammas)
     lo = np.full(n, lo)
     hi = np.full(n, cfg.delay_max_s if hi is None else hi)
+    rows = rows or [{}] * n
     trace = []
 
     def run(delays):
-        ps = [default_params(cfg, gamma=g, delay_s=d) for g, d in zip(gammas, delays, strict=True)]
+        ps = [default_params(cfg, gamma=g, delay_s=d, **r)
+              for g, d, r in zip(gammas, delays, rows, strict=True)]  # fmt: skip
         return diverged(cfg, simulate_batch(cfg, stack_params(ps)))
 
     hi_div = run(hi)  # the bracket's top must diverge, else the margin is above it

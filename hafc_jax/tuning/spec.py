@@ -47,6 +47,10 @@
     mode = "auto"                   # gradient mode: auto | forward | reverse
     map = 0                         # > 0: an n x n objective map (2 parameters) for the plot
     check_iterations = 6            # bisection steps of the simulated delay margin (0: none)
+    reduce = "mean"                 # with [scenarios]: the objective over them, mean | max |
+                                    # softmax | cvar (tuning/scenarios.py)
+    temperature = 0.1               # softmax: in units of ln J (the power mean of exponent 1/T)
+    cvar_level = 0.8                # cvar: the mean of the worst 1 - level of the weight
 
     [tune.parameters]               # run parameters (hafc_jax.parameters), in order
     gamma = {bounds = [10.0, 3e4], coords = "log", start = [100.0, 3000.0]}
@@ -60,6 +64,10 @@
     min_delay_margin_s = 0.08       # predicted, pitch axis, at the plant input
     min_phase_margin_deg = 30.0
     max_hf_fraction = 0.2
+
+    [scenarios]                     # optional (sweep/scenarios.py): one design for all of
+    damage_case = [0, 4]            # them; constraints at every scenario, the objective
+    eas_kt = [80.0, 100.0]          # reduced by `reduce`, the checks run at every scenario
 """
 
 from __future__ import annotations
@@ -75,6 +83,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 
 from .. import parameters as pnames
 from .._textfile import loads_toml, read_text
+from ..sweep.scenarios import ScenarioError, ScenarioSet, parse_scenarios
 from .objective import Objective
 
 CONSTRAINTS = {
@@ -127,6 +136,9 @@ class TuneTable(_Frozen):
     mode: Literal["auto", "forward", "reverse"] = "auto"
     map: int = 0
     check_iterations: int = 6
+    reduce: Literal["mean", "max", "softmax", "cvar"] = "mean"
+    temperature: float = 0.1
+    cvar_level: float = 0.8
     parameters: dict[str, ParamSpec]
     objective: dict[str, Any] = {}
     constraints: dict[str, float] = {}
@@ -148,6 +160,7 @@ class TuneSpec(_Frozen):
     base: str
     overrides: dict[str, Any] = {}
     tune: TuneTable
+    scenarios: ScenarioSet | None = None
     source_toml: str = ""
 
     @property
@@ -215,6 +228,8 @@ def _check(spec: TuneSpec) -> TuneSpec:
         raise TuneSpecError(f"scan = {t.scan} has fewer points than starts = {t.starts}")
     import optax
 
+    if not t.temperature > 0 or not 0.0 <= t.cvar_level <= 1.0:
+        raise TuneSpecError("need temperature > 0 and 0 <= cvar_level <= 1")
     if not callable(getattr(optax, t.optimizer, None)):
         raise TuneSpecError(f"optimizer {t.optimizer!r} is not an optax optimiser")
     spec.objective()
@@ -235,6 +250,13 @@ def parse_tune_spec(text: str, base_dir: Path | None = None) -> TuneSpec:
         cand = base_dir / base
         if not Path(base).exists() and cand.exists():
             raw["base"] = str(cand)
+    if "scenarios" in raw:  # one design for every scenario (tuning/scenarios.py)
+        tuned = raw.get("tune", {}).get("parameters", {}) if isinstance(raw["tune"], dict) else {}
+        try:
+            raw["scenarios"] = parse_scenarios(raw["scenarios"], tuple(tuned))
+        except ScenarioError as exc:
+            why = str(exc).replace("a [grid] axis: sweep it in one of them", "tuned")
+            raise TuneSpecError(why) from None
     try:
         spec = TuneSpec(**raw, source_toml=text)
     except ValidationError as exc:

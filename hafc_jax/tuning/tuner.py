@@ -43,8 +43,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..closed_loop import default_params, inputs, load_config, simulate_batch, stack_params
+from ..closed_loop import (
+    ConfigError,
+    default_params,
+    inputs,
+    load_config,
+    simulate_batch,
+    stack_params,
+)
 from ..closed_loop import structure as structure_of
+from . import scenarios as robust
 from .gradient import gradient_function, to_coords, to_params
 from .objective import objective_value
 from .spec import CONSTRAINTS, TuneSpec
@@ -111,14 +119,50 @@ def normalised_constraints(
     return (np.stack(g, -1) if g else np.zeros(n + (0,))), idx
 
 
-def _run_batch(spec: TuneSpec, cfg, n: int):
-    run = default_params(cfg)
+def _run_batch(spec: TuneSpec, cfg, n: int, over: dict | None = None):
+    """``n`` rows of the config's run parameters (``over``: per-row overrides, ``(n,)``)."""
+    run = default_params(cfg, **(over or {}))
     run = run._replace(**{k: jnp.broadcast_to(v, (n,)) for k, v in run._asdict().items()})
     tables, vectors, cn = inputs(cfg, run)
     return run, tables, vectors, cn
 
 
-def scan_starts(spec: TuneSpec) -> tuple[np.ndarray, dict]:
+def scenarios_of(spec: TuneSpec, cfg=None) -> robust.Scenarios | None:
+    """The spec's scenarios that trim (``tuning.scenarios.prepare``), None without a set; a set
+    where none trims is a one-line ConfigError."""
+    if spec.scenarios is None:
+        return None
+    cfg = cfg or config_of(spec)
+
+    def trimmed(over):
+        n = len(next(iter(over.values())))
+        return np.asarray(_run_batch(spec, cfg, n, over)[3].converged)
+
+    try:
+        return robust.prepare(spec.scenarios, trimmed)
+    except ValueError as exc:
+        raise ConfigError(f"[scenarios]: {exc}") from None
+
+
+def _reduce_scenarios(spec: TuneSpec, scen, vals, jac, status):
+    """Per start from per row (starts x scenarios, point-major): the reduced objective in column
+    0 and the worst of every other quantity (``tuning/scenarios.py``), the objective's
+    Jacobian, the worst status, and the per-scenario values ``(N, S, k)``, statuses ``(N, S)``
+    and Jacobians ``(N, S, k, n)``."""
+    n_s = scen.size
+    vs = vals.reshape(-1, n_s, vals.shape[-1])
+    js = jac.reshape(-1, n_s, *jac.shape[1:])
+    ss = status.reshape(-1, n_s)
+    t = spec.tune
+    R, dR = robust.reduction_weights(vs[..., 0], scen.weights, t.reduce, t.temperature,
+                                     t.cvar_level)  # fmt: skip
+    worst = robust.worst_quantities(spec.quantities(), vs)
+    worst[:, 0] = R
+    dJ = np.einsum("ns,nsp->np", dR, js[:, :, 0, :])
+    return worst, dJ, ss.max(-1), vs, ss, js
+
+
+def scan_starts(spec: TuneSpec, scen=None) -> tuple[np.ndarray, dict]:
     """The initial design (``[tune] scan = m``): ``m^n`` forward runs at the centres of an
     ``m x ... x m`` partition of the box, one batch, with the spec's quantities by the NumPy
     analysis. The ``starts`` starts alternate the lowest-objective feasible points and the
@@ -131,7 +175,7 @@ def scan_starts(spec: TuneSpec) -> tuple[np.ndarray, dict]:
     u = np.stack(np.meshgrid(*([c] * n), indexing="ij"), -1).reshape(-1, n)
     xs = lo + (hi - lo) * u
     p = np.asarray(to_params(jnp.asarray(xs), spec.coords))
-    res = grid_values(spec, {k: p[:, i] for i, k in enumerate(spec.names)}, chunk=len(xs))
+    res = grid_values(spec, {k: p[:, i] for i, k in enumerate(spec.names)}, len(xs), scen)
     ok = res["status"] == 0
     J = res["objective"]
     feas = np.flatnonzero(res["feasible"])
@@ -153,9 +197,11 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
 
     cfg = config_of(spec)
     t = spec.tune
+    scen = scenarios_of(spec, cfg)
+    n_s = scen.size if scen else 1
     scan = None
     if t.scan:
-        x, scan = scan_starts(spec)
+        x, scan = scan_starts(spec, scen)
     else:
         x = start_points(spec)
     n_starts, n_par = x.shape
@@ -163,9 +209,10 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
     s = structure_of(cfg)
     qs = spec.quantities()
     fn = gradient_function(s, spec.names, spec.coords, qs, spec.objective(), t.mode, True)
-    run, tables, vectors, cn = _run_batch(spec, cfg, n_starts)
+    over = scen.overrides(n_starts) if scen else None
+    run, tables, vectors, cn = _run_batch(spec, cfg, n_starts * n_s, over)
     width = hi - lo  # the optimisers work on u = (x - lo) / width in [0, 1]^n
-    n_con = len(t.constraints)
+    n_con = len(t.constraints) * n_s  # with scenarios: each constraint at each scenario
     rows = []
     best_so_far, since = np.inf, 0
     limits = dict(t.constraints)  # verify: the delay-margin limit in use, tightened on failure
@@ -173,19 +220,29 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
     bar = tqdm(total=t.steps + 1, desc=f"tune {spec.name}", unit="it", disable=not progress)
     its = iter(range(t.steps + 1))  # shared by the rounds of ``verify``
 
+    per_scenario = {}  # the last evaluation's per-scenario values, for the history
+
     def evaluate(x):
-        vals, jac, metrics = fn(jnp.asarray(x), run, tables, vectors, cn)
+        rows = np.repeat(x, n_s, axis=0) if scen else x
+        vals, jac, metrics = fn(jnp.asarray(rows), run, tables, vectors, cn)
         vals, jac = np.asarray(vals), np.asarray(jac)
         status = np.asarray(metrics.status)
-        J, dJ = vals[:, 0], jac[:, 0, :]
+        if scen:
+            vals, dJ, status, vs, ss, js = _reduce_scenarios(spec, scen, vals, jac, status)
+            per_scenario.update(scenario_quantities=vs, scenario_status=ss)
+        else:
+            vs, js, dJ = vals, jac, jac[:, 0, :]
+        J = vals[:, 0]
         if t.log_objective:
             f = np.log(np.maximum(J, 1e-300))
             df = dJ / np.maximum(J, 1e-300)[:, None]
         else:
             f, df = J, dJ
-        g, idx = normalised_constraints(spec, vals, limits)
-        dg = (np.stack([jac[:, i, :] * sc for i, sc in idx], 1) if n_con
-              else np.zeros((len(x), 0, n_par)))  # fmt: skip
+        g, idx = normalised_constraints(spec, vs, limits)
+        dg = (np.stack([js[..., i, :] * sc for i, sc in idx], -2) if idx
+              else np.zeros((*g.shape, n_par)))  # fmt: skip
+        if scen:
+            g, dg = robust.constraint_columns(g, dg)
         return vals, status, f, df, g, dg
 
     def record(it, x, vals, status, g, lagr, grad, lam):
@@ -197,7 +254,7 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
             iteration=it, x=x.copy(), params=np.asarray(to_params(jnp.asarray(x), spec.coords)),
             objective=J, quantities=vals, violation=g, lagrangian=lagr,
             grad_norm=np.linalg.norm(grad, axis=-1), status=status, feasible=feasible,
-            multipliers=lam.copy(), seconds=time.perf_counter() - t0,
+            multipliers=lam.copy(), seconds=time.perf_counter() - t0, **per_scenario,
         )  # fmt: skip
         rows.append(row)
         if store is not None:
@@ -214,16 +271,16 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
     verify_runs, rounds = 0, []
     st = None
     if t.method == "sqp":
-        x, st = _sqp(t, evaluate, record, x, lo, width, its)
+        x, st = _sqp(t, evaluate, record, x, lo, width, its, n_con=n_con)
     else:
-        x = _optax(spec, evaluate, record, x, lo, hi, width, its)
+        x = _optax(spec, evaluate, record, x, lo, hi, width, its, n_con)
     key = "min_delay_margin_s"
     while t.verify and key in limits:
         hist = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
         best = best_feasible(spec, hist, limits)
         if best is None:
             break
-        stable = stable_at_delay(spec, best["params"], t.constraints[key])
+        stable = stable_at_delay(spec, best["params"], t.constraints[key], scen)
         verify_runs += 1
         rounds.append({"limit": limits[key], "params": best["params"], "stable": stable,
                        "iteration": len(rows), "best": best})  # fmt: skip
@@ -237,10 +294,12 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         limits[key] = new
         best_so_far, since = np.inf, 0
         if t.method == "sqp":
-            st.rescale(list(limits).index(key), ratio, t.trust_radius)
-            x, st = _sqp(t, evaluate, record, x, lo, width, its, st)
+            j = list(limits).index(key)
+            for col in range(j * n_s, (j + 1) * n_s):  # the constraint at every scenario
+                st.rescale(col, ratio, t.trust_radius)
+            x, st = _sqp(t, evaluate, record, x, lo, width, its, st, n_con=n_con)
         else:
-            x = _optax(spec, evaluate, record, x, lo, hi, width, its)
+            x = _optax(spec, evaluate, record, x, lo, hi, width, its, n_con)
     bar.close()
     hist = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
     passed = [r for r in rounds if r["stable"]]
@@ -252,9 +311,22 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         best = best_feasible(spec, hist, limits)
     if best is not None and rounds:
         best["verified_stable_at_min_delay"] = any(r["params"] == best["params"] for r in passed)
+    if best is not None and scen:
+        best["scenarios"] = scenario_table(spec, scen, hist, best)
     return {"history": hist, "best": best, "calls": len(rows), "starts": n_starts,
             "scan": scan, "limits": limits, "verify_runs": verify_runs,
-            "verify_rounds": rounds}  # fmt: skip
+            "verify_rounds": rounds, "scenarios": list(scen.labels) if scen else [],
+            "excluded": list(scen.excluded) if scen else []}  # fmt: skip
+
+
+def scenario_table(spec: TuneSpec, scen, hist: dict, best: dict) -> list[dict]:
+    """The best iterate at every scenario: its label, status and quantities (the objective
+    column is the scenario's own J)."""
+    vs = hist["scenario_quantities"][best["iteration"], best["start"]]
+    ss = hist["scenario_status"][best["iteration"], best["start"]]
+    return [{"scenario": lb, "status": int(ss[k]),
+             **dict(zip(spec.quantities(), map(float, vs[k]), strict=True))}
+            for k, lb in enumerate(scen.labels)]  # fmt: skip
 
 
 def next_limit(rounds: list[tuple[float, bool]], step: float) -> float | None:
@@ -303,23 +375,31 @@ def check_horizon(cfg):
     return cfg
 
 
-def stable_at_delay(spec: TuneSpec, params: dict[str, float], delay_s: float) -> bool:
-    """One forward run of ``params`` with the pure delay ``delay_s`` at the plant input: does
-    it stay stable (``studies.prediction.diverged``: ok status, the rate error's oscillation
-    not growing)? The simulated side of the delay-margin constraint."""
+def stable_at_delay(spec: TuneSpec, params: dict[str, float], delay_s: float, scen=None) -> bool:
+    """One forward run of ``params`` with the pure delay ``delay_s`` at the plant input (one
+    per scenario, a batch): does it stay stable (``studies.prediction.diverged``: ok status,
+    the rate error's oscillation not growing) in every scenario? The simulated side of the
+    delay-margin constraint."""
+    return bool(np.all(stable_at_delays(spec, params, delay_s, scen)))
+
+
+def stable_at_delays(spec: TuneSpec, params: dict[str, float], delay_s: float, scen=None):
+    """``stable_at_delay`` per scenario: ``(S,)`` bool (``(1,)`` without a set)."""
     from ..studies.prediction import diverged
 
     over = {"save_every": 1, **{k: float(v) for k, v in params.items()}}
     cfg = check_horizon(config_of(spec, over))
-    traj = simulate_batch(cfg, stack_params([default_params(cfg, delay_s=delay_s)]))
-    return bool(~diverged(cfg, traj)[0])
+    rows = [scen.row(k) for k in range(scen.size)] if scen else [{}]
+    traj = simulate_batch(cfg, stack_params([default_params(cfg, delay_s=delay_s, **r)
+                                             for r in rows]))  # fmt: skip
+    return ~diverged(cfg, traj)
 
 
-def _optax(spec, evaluate, record, x, lo, hi, width, its):
-    """The optax descent on the augmented Lagrangian (or the penalty) (module docstring)."""
+def _optax(spec, evaluate, record, x, lo, hi, width, its, n_con):
+    """The optax descent on the augmented Lagrangian (or the penalty) (module docstring);
+    ``n_con`` constraint columns."""
     t = spec.tune
     n_starts = x.shape[0]
-    n_con = len(t.constraints)
     opt = _optimizer(spec)
     state = opt.init(jnp.asarray((x - lo) / width))
     lam = np.zeros((n_starts, n_con))
@@ -347,7 +427,7 @@ def _optax(spec, evaluate, record, x, lo, hi, width, its):
     return x
 
 
-def _sqp(t, evaluate, record, x, lo, width, its, st=None, nu=None):
+def _sqp(t, evaluate, record, x, lo, width, its, st=None, nu=None, *, n_con):
     """The trust-region SQP of ``sqp.py``; a start whose first point diverged moves half-way
     to the lower corner of the box (the smallest learning rates) until one is ok. ``st``:
     a ``TrustState`` to go on from (after ``verify`` tightened a limit: its next steps are
@@ -355,7 +435,6 @@ def _sqp(t, evaluate, record, x, lo, width, its, st=None, nu=None):
     from .sqp import TrustState
 
     n_starts = x.shape[0]
-    n_con = len(t.constraints)
     if st is None:
         st = TrustState(n_starts, t.trust_radius, t.penalty)
         u = (x - lo) / width
@@ -409,9 +488,36 @@ def best_feasible(spec: TuneSpec, hist: dict, limits: dict | None = None) -> dic
     }  # fmt: skip
 
 
-def grid_values(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int = 256) -> dict:
+def grid_values(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int = 256, scen=None) -> dict:
     """Forward runs at ``points`` (name -> (M,)): objective, the spec's quantities by the NumPy
-    analysis path, status; in chunks of ``chunk`` runs (the last padded: one compile)."""
+    analysis path, status; in chunks of ``chunk`` runs (the last padded: one compile). With
+    ``scen`` (``scenarios_of``) every point runs every scenario: the objective is reduced as
+    the tuner reduces it, every other quantity is the worst, the status the worst, feasible
+    where every scenario is; the per-scenario values are under ``"scenarios"`` (``(M, S)``
+    each, and ``status``)."""
+    if scen is None:
+        return _grid_rows(spec, points, chunk)
+    m = len(next(iter(points.values())))
+    rows = {**{k: np.repeat(np.asarray(v), scen.size) for k, v in points.items()},
+            **scen.overrides(m)}  # fmt: skip
+    r = _grid_rows(spec, rows, chunk)
+    qs = spec.quantities()
+    vs = np.stack([r[q] for q in qs], -1).reshape(m, scen.size, len(qs))
+    ss = r["status"].reshape(m, scen.size)
+    t = spec.tune
+    worst = robust.worst_quantities(qs, vs)
+    worst[:, 0] = robust.reduction_weights(vs[..., 0], scen.weights, t.reduce, t.temperature,
+                                           t.cvar_level)[0]  # fmt: skip
+    g, _ = normalised_constraints(spec, vs)
+    feasible = np.all((ss == 0) & np.all(g <= 0, axis=-1), axis=-1)
+    per = {q: vs[..., i] for i, q in enumerate(qs)} | {"status": ss}
+    return {**{q: worst[:, i] for i, q in enumerate(qs)}, "status": ss.max(-1),
+            "violation": robust.constraint_columns(g), "feasible": feasible,
+            "seconds": r["seconds"], "runs": r["runs"], "scenarios": per}  # fmt: skip
+
+
+def _grid_rows(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int) -> dict:
+    """``grid_values`` of one run per point."""
     from ..analysis import analyze_batch
     from ..analysis.excitation import config_law, learning_inputs, pe_levels
     from .objective import LEARNING_FIELDS
@@ -464,34 +570,68 @@ def objective_map(spec: TuneSpec, n: int) -> dict:
     axes = [np.linspace(lo[i], hi[i], n) for i in range(2)]
     X, Y = np.meshgrid(*axes, indexing="ij")
     p = np.asarray(to_params(jnp.asarray(np.stack([X.ravel(), Y.ravel()], -1)), spec.coords))
-    res = grid_values(spec, {spec.names[0]: p[:, 0], spec.names[1]: p[:, 1]})
+    res = grid_values(spec, {spec.names[0]: p[:, 0], spec.names[1]: p[:, 1]},
+                      scen=scenarios_of(spec))  # fmt: skip
+    res.pop("scenarios", None)
     shaped = {k: (v.reshape(n, n, *np.shape(v)[1:]) if np.ndim(v) and np.shape(v)[0] == n * n
                   else v) for k, v in res.items()}  # fmt: skip
     return {"x": axes[0], "y": axes[1], **shaped}
 
 
-def check(spec: TuneSpec, params: dict[str, float], iterations: int | None = None) -> dict:
+def check(
+    spec: TuneSpec, params: dict[str, float], iterations: int | None = None, scen=None
+) -> dict:
     """The best point checked by simulation: predicted margins (NumPy analysis of the
     undelayed run) and the delay margin by bisection (``studies.prediction``), plus whether a
-    run at the constraint's delay stays stable."""
-    from ..studies.prediction import delay_bisection, diverged
+    run at the constraint's delay stays stable, and whether the two disagree (the bisection's
+    bracket above the limit and the run at the limit unstable, or the bracket below it and the
+    run stable: a margin not monotone in the delay). With ``scen`` at every scenario (one batch
+    each): the top-level values are the worst (the smallest bracket, stable and feasible where
+    every scenario is), ``scenarios`` the table, ``binding`` the scenarios that are unstable
+    at the constraint's delay or, where none is, the one with the smallest bracket."""
+    from ..studies.prediction import delay_bisection
 
     pts = {k: np.array([v]) for k, v in params.items()}
-    res = grid_values(spec, pts, chunk=1)
+    res = grid_values(spec, pts, 1 if scen is None else scen.size, scen)
+    per = res.pop("scenarios", None)
     out = {k: float(np.asarray(v).ravel()[0]) for k, v in res.items()
            if k not in ("violation", "feasible", "runs", "seconds")}  # fmt: skip
     out["feasible_by_analysis"] = bool(res["feasible"][0])
+    labels = scen.labels if scen else ("",)
+    table = [{"scenario": lb} for lb in labels]
+    if per is not None:
+        gc, _ = normalised_constraints(spec, np.stack([per[q][0] for q in spec.quantities()], -1))
+        for k, row in enumerate(table):
+            row.update(
+                {q: float(per[q][0, k]) for q in spec.quantities()},
+                status=int(per["status"][0, k]),
+                feasible_by_analysis=bool(per["status"][0, k] == 0 and np.all(gc[k] <= 0)),
+            )
     iters = spec.tune.check_iterations if iterations is None else iterations
     dm_min = spec.tune.constraints.get("min_delay_margin_s")
     if iters and dm_min is not None:
         over = {"save_every": 1, **{k: float(v) for k, v in params.items()}}
         cfg = check_horizon(config_of(spec, over))
-        g = [cfg.gamma]  # the per-axis rates of the point (default_params reads the three)
-        lo, hi, _ = delay_bisection(g, iterations=iters, lo=1e-3, cfg=cfg)
-        traj = simulate_batch(cfg, stack_params([default_params(cfg, delay_s=dm_min)]))
+        rows = [scen.row(k) for k in range(scen.size)] if scen else None
+        g = [cfg.gamma] * len(labels)  # the point's per-axis rates (default_params reads them)
+        lo, hi, _ = delay_bisection(g, iterations=iters, lo=1e-3, cfg=cfg, rows=rows)
+        stable = stable_at_delays(spec, params, dm_min, scen)
+        disagree = ((lo >= dm_min) & ~stable) | ((hi <= dm_min) & stable)
+        for k, row in enumerate(table):
+            row.update(
+                bisected_lo_s=float(lo[k]),
+                bisected_hi_s=float(hi[k]),
+                stable_at_min_delay=bool(stable[k]),
+                check_disagrees=bool(disagree[k]),
+            )
         out.update(
-            bisected_lo_s=float(lo[0]), bisected_hi_s=float(hi[0]),
-            stable_at_min_delay=bool(~diverged(cfg, traj)[0]),
+            bisected_lo_s=float(lo.min()), bisected_hi_s=float(hi.min()),
+            stable_at_min_delay=bool(stable.all()), check_disagrees=bool(disagree.any()),
             min_delay_margin_s=dm_min, delay_max_s=cfg.delay_max_s,
         )  # fmt: skip
+        if scen:
+            bad = np.flatnonzero(~stable)
+            out["binding"] = [labels[k] for k in (bad if len(bad) else [int(np.argmin(lo))])]
+    if scen:
+        out["scenarios"] = table
     return out
