@@ -64,10 +64,10 @@ def doublet_end(cfg) -> float:
     return cfg.doublet_start_s + 2.0 * cfg.doublet_half_period_s
 
 
-def _rate_error_derivative(traj):
+def _rate_error_derivative(traj, axis=Q):
     h = traj.history
     t = np.asarray(h.t[0])
-    e = np.asarray(h.omega_ref[..., Q] - h.omega[..., Q])
+    e = np.asarray(h.omega_ref[..., axis] - h.omega[..., axis])
     return t, np.gradient(e, t[1] - t[0], axis=-1)
 
 
@@ -114,19 +114,24 @@ def frequency_study(gammas, cfg=None):
     }, traj
 
 
-def diverged(cfg, traj):
-    t, y = _rate_error_derivative(traj)
-    te = doublet_end(cfg)
-    early = np.max(np.abs(y[:, (t >= te + 1.5) & (t < te + 3.0)]), axis=-1)
-    late = np.max(np.abs(y[:, t >= t[-1] - 1.5]), axis=-1)
+def diverged(cfg, traj, axes=(Q,)):
+    """Per run: left its bounds, or the rate error's derivative on any of ``axes`` (default
+    pitch) oscillates more in the last 1.5 s than 1.5-3 s after the doublet's end (growing)."""
     status = np.asarray(traj.metrics.status)
-    return (status != 0) | ~(late <= early)
+    out = status != 0
+    te = doublet_end(cfg)
+    for axis in axes:
+        t, y = _rate_error_derivative(traj, axis)
+        early = np.max(np.abs(y[:, (t >= te + 1.5) & (t < te + 3.0)]), axis=-1)
+        late = np.max(np.abs(y[:, t >= t[-1] - 1.5]), axis=-1)
+        out = out | ~(late <= early)
+    return out
 
 
-def delay_bisection(gammas, iterations=7, lo=1e-4, hi=None, cfg=None, rows=None):
+def delay_bisection(gammas, iterations=7, lo=1e-4, hi=None, cfg=None, rows=None, axes=(Q,)):
     """Batched bisection in log(delay); returns (lo, hi) brackets per Gamma and the trace. A
     Gamma is a number (the three axes) or three (p, q, r); ``rows``: other run parameters per
-    Gamma (e.g. a scenario's damage case and speed)."""
+    Gamma (e.g. a scenario's damage case and speed); ``axes``: those ``diverged`` watches."""
     cfg = cfg or study_config()
     n = len(gammas)
     lo = np.full(n, lo)
@@ -137,7 +142,7 @@ def delay_bisection(gammas, iterations=7, lo=1e-4, hi=None, cfg=None, rows=None)
     def run(delays):
         ps = [default_params(cfg, gamma=g, delay_s=d, **r)
               for g, d, r in zip(gammas, delays, rows, strict=True)]  # fmt: skip
-        return diverged(cfg, simulate_batch(cfg, stack_params(ps)))
+        return diverged(cfg, simulate_batch(cfg, stack_params(ps)), axes)
 
     hi_div = run(hi)  # the bracket's top must diverge, else the margin is above it
     for _ in range(iterations):

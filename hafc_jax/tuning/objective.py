@@ -90,25 +90,29 @@ def predicted_margins(metrics, run, law: str, axis: int = AXIS_Q):
     return m.delay_margin_s[0, axis], m.phase_margin_deg[0, axis]
 
 
-def _dm(ctx):
-    return predicted_margins(ctx["metrics"], ctx["run"], ctx["law"])[0]
-
-
-def _pm(ctx):
-    return predicted_margins(ctx["metrics"], ctx["run"], ctx["law"])[1]
+def _margin(which: int, axis: int):
+    """The quantity: predicted delay (``which`` 0) or phase (1) margin of ``axis``."""
+    return lambda ctx: predicted_margins(ctx["metrics"], ctx["run"], ctx["law"], axis)[which]
 
 
 # the traced scalars a gradient function can return (ctx: metrics, run, objective, horizon, law)
 QUANTITIES = {
     "objective": lambda ctx: objective_value(ctx["objective"], ctx["metrics"], ctx["horizon"]),
-    "delay_margin_s": _dm,  # predicted, pitch axis, plant input
-    "phase_margin_deg": _pm,
+    "delay_margin_s": _margin(0, AXIS_Q),  # predicted, pitch axis, plant input
+    "phase_margin_deg": _margin(1, AXIS_Q),
+    "delay_margin_p_s": _margin(0, 0),  # roll
+    "delay_margin_r_s": _margin(0, 2),  # yaw
+    "phase_margin_p_deg": _margin(1, 0),
+    "phase_margin_r_deg": _margin(1, 2),
     "hf_fraction": lambda ctx: ctx["metrics"].hf_fraction,
     "ise_p": lambda ctx: ctx["metrics"].ise[0],  # roll
     "ise_q": lambda ctx: ctx["metrics"].ise[AXIS_Q],
     "ise_r": lambda ctx: ctx["metrics"].ise[2],  # yaw
 }
-MARGIN_QUANTITIES = ("delay_margin_s", "phase_margin_deg")
+# each margin quantity's axis (the analysis' column)
+MARGIN_AXES = {"delay_margin_s": AXIS_Q, "phase_margin_deg": AXIS_Q, "delay_margin_p_s": 0,
+               "delay_margin_r_s": 2, "phase_margin_p_deg": 0, "phase_margin_r_deg": 2}  # fmt: skip
+MARGIN_QUANTITIES = tuple(MARGIN_AXES)
 
 
 def law_of(structure) -> str | None:

@@ -64,6 +64,8 @@
     min_delay_margin_s = 0.08       # predicted, pitch axis, at the plant input
     min_phase_margin_deg = 30.0
     max_hf_fraction = 0.2
+    min_delay_margin_p_s = 0.05     # roll and yaw (also min_phase_margin_p_deg, _r_deg)
+    min_delay_margin_r_s = 0.05
 
     [scenarios]                     # optional (sweep/scenarios.py): one design for all of
     damage_case = [0, 4]            # them; constraints at every scenario, the objective
@@ -91,6 +93,12 @@ CONSTRAINTS = {
     "min_delay_margin_s": ("delay_margin_s", "min"),
     "min_phase_margin_deg": ("phase_margin_deg", "min"),
     "max_hf_fraction": ("hf_fraction", "max"),
+    # the roll and yaw axes' (per-axis rates: each axis' loop needs its own margin); with
+    # either, the checks by simulation watch that axis' rate error too
+    "min_delay_margin_p_s": ("delay_margin_p_s", "min"),
+    "min_delay_margin_r_s": ("delay_margin_r_s", "min"),
+    "min_phase_margin_p_deg": ("phase_margin_p_deg", "min"),
+    "min_phase_margin_r_deg": ("phase_margin_r_deg", "min"),
 }
 
 

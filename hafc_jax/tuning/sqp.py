@@ -10,7 +10,8 @@ without settling on it) each step is projected onto the linearised constraints:
   model is ``f + df d + d^T H d / 2`` with ``H`` a BFGS estimate of the Lagrangian's Hessian
   (Powell-damped; the first model ``(|df|/delta) I``, rescaled by the first secant pair,
   Nocedal & Wright (6.20)); the working set is every constraint whose linearisation the free
-  model step would violate (``g_j + backoff + A_j d > 0``);
+  model step would violate (``g_j + backoff + A_j d > 0``), less near-copies of a more violated
+  one (``independent``: the same margin at several scenarios);
 - the step is ``d = r + t``: the minimum-norm restoration ``r = -A^+ (g + backoff)`` onto the
   working set's linearised boundary (``backoff``: a small target inside it, so the
   linearisation error lands on the feasible side) and the model's Newton step ``t`` in the null
@@ -68,6 +69,7 @@ def qp_step(df, g, dg, u, delta, backoff, hess=None):
     d_free = _newton(df, hess, np.eye(n)[fixed], np.zeros(len(fixed)), delta)
     work = [j for j in range(c)
             if np.linalg.norm(dg[j]) > EPS and gt[j] + dg[j] @ d_free > 0]  # fmt: skip
+    work = independent(dg, work, gt + dg @ d_free)
     nu = np.zeros(c)
     while True:
         a = np.vstack([dg[work], np.eye(n)[fixed]])
@@ -84,6 +86,32 @@ def qp_step(df, g, dg, u, delta, backoff, hess=None):
     d = _clip(u, d)
     pred = -(df @ d + 0.5 * d @ hess @ d)
     return d, nu, pred
+
+
+# a working-set row whose part outside the span of the rows kept before it is below this
+# fraction of its length is a near-copy of them (the same margin at two scenarios)
+DEPENDENT = 0.1
+
+
+def independent(dg, work: list[int], viol) -> list[int]:
+    """The working set without near-copies: rows taken in order of their violation ``viol``
+    (at the free step), the most violated first, each kept only where its part outside the
+    span of those kept has at least ``DEPENDENT`` of its length. A constraint at several
+    scenarios gives near-parallel rows with different values; the minimum-norm restoration
+    onto all of them solves for their small differences (a long step in the wrong direction,
+    cut to the trust radius: on the GTM's twelve-scenario problem the pitch rate's restoration
+    stalled for 37 iterations while the roll rate moved). With one row, or rows apart, the
+    working set is unchanged."""
+    if len(work) < 2:
+        return work
+    kept, basis = [], np.zeros((0, dg.shape[1]))
+    for j in sorted(work, key=lambda j: -viol[j]):
+        row = dg[j] / np.linalg.norm(dg[j])
+        rest = row - basis.T @ (basis @ row)
+        if np.linalg.norm(rest) >= DEPENDENT:
+            kept.append(j)
+            basis = np.vstack([basis, rest / np.linalg.norm(rest)])
+    return sorted(kept)
 
 
 def _newton(df, hess, a, rhs, delta):

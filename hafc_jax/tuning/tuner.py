@@ -52,12 +52,25 @@ from ..closed_loop import (
     stack_params,
 )
 from ..closed_loop import structure as structure_of
+from ..closed_loop._simulate import check_precision
 from . import scenarios as robust
 from .gradient import gradient_function, to_coords, to_params
-from .objective import objective_value
+from .objective import MARGIN_AXES, objective_value
 from .spec import CONSTRAINTS, TuneSpec
 
 AXIS_Q = 1
+# the delay-margin constraints verify raises together (pitch first: its limit is the bracket's)
+DELAY_LIMITS = ("min_delay_margin_s", "min_delay_margin_p_s", "min_delay_margin_r_s")
+
+
+def watched_axes(spec: TuneSpec) -> tuple[int, ...]:
+    """The axes whose rate error the checks by simulation watch (``studies.prediction.
+    diverged``): pitch, and roll (yaw) where a roll (yaw) margin is constrained."""
+    c = spec.tune.constraints
+    return tuple(a for a, on in ((0, "min_delay_margin_p_s" in c or "min_phase_margin_p_deg" in c),
+                                 (1, True),
+                                 (2, "min_delay_margin_r_s" in c or "min_phase_margin_r_deg" in c))
+                 if on)  # fmt: skip
 
 
 def config_of(spec: TuneSpec, extra: dict | None = None):
@@ -119,10 +132,16 @@ def normalised_constraints(
     return (np.stack(g, -1) if g else np.zeros(n + (0,))), idx
 
 
-def _run_batch(spec: TuneSpec, cfg, n: int, over: dict | None = None):
-    """``n`` rows of the config's run parameters (``over``: per-row overrides, ``(n,)``)."""
+def _rows(cfg, n: int, over: dict | None = None):
+    """``n`` rows of the config's run parameters (``over``: per-row overrides, ``(n,)``), built
+    as one batch (not one ``default_params`` per row)."""
     run = default_params(cfg, **(over or {}))
-    run = run._replace(**{k: jnp.broadcast_to(v, (n,)) for k, v in run._asdict().items()})
+    return run._replace(**{k: jnp.broadcast_to(v, (n,)) for k, v in run._asdict().items()})
+
+
+def _run_batch(spec: TuneSpec, cfg, n: int, over: dict | None = None):
+    """``_rows`` and their host-side inputs (``closed_loop.inputs``: tables, trims)."""
+    run = _rows(cfg, n, over)
     tables, vectors, cn = inputs(cfg, run)
     return run, tables, vectors, cn
 
@@ -195,6 +214,7 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
     """Run the tuner; ``store``: a ``io.tune_store.TuneWriter`` (iterates streamed to it)."""
     from tqdm import tqdm
 
+    check_precision()  # the gradient function does not check: float64 unless asked
     cfg = config_of(spec)
     t = spec.tune
     scen = scenarios_of(spec, cfg)
@@ -283,7 +303,7 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         stable = stable_at_delay(spec, best["params"], t.constraints[key], scen)
         verify_runs += 1
         rounds.append({"limit": limits[key], "params": best["params"], "stable": stable,
-                       "iteration": len(rows), "best": best})  # fmt: skip
+                       "iteration": len(rows), "best": best, "limits": dict(limits)})  # fmt: skip
         if len(rounds) >= t.verify or len(rows) >= t.steps + 1:
             break  # out of checks / steps: reported as it is
         new = next_limit([(r["limit"], r["stable"]) for r in rounds], t.verify_step)
@@ -291,12 +311,17 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
             break  # verified, and the bracket (if any) is as fine as verify_step / 2
         # the prediction was optimistic (raise the limit) or a bracket is refined (lower it)
         ratio = limits[key] / new
-        limits[key] = new
         best_so_far, since = np.inf, 0
+        for k in DELAY_LIMITS:  # the roll and yaw delay margins move with the pitch one
+            if k not in limits:
+                continue
+            j = list(limits).index(k)
+            limits[k] = limits[k] / ratio
+            if t.method == "sqp":
+                for col in range(j * n_s, (j + 1) * n_s):  # the constraint at every scenario
+                    st.rescale(col, ratio, t.trust_radius)
+        limits[key] = new  # exactly (not through the ratio)
         if t.method == "sqp":
-            j = list(limits).index(key)
-            for col in range(j * n_s, (j + 1) * n_s):  # the constraint at every scenario
-                st.rescale(col, ratio, t.trust_radius)
             x, st = _sqp(t, evaluate, record, x, lo, width, its, st, n_con=n_con)
         else:
             x = _optax(spec, evaluate, record, x, lo, hi, width, its, n_con)
@@ -305,7 +330,7 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
     passed = [r for r in rounds if r["stable"]]
     if rounds and not rounds[-1]["stable"] and passed:
         # the last (refining) check failed: the answer is the last verified one, at its limit
-        limits[key] = passed[-1]["limit"]
+        limits.update(passed[-1]["limits"])
         best = dict(passed[-1]["best"])
     else:
         best = best_feasible(spec, hist, limits)
@@ -392,7 +417,7 @@ def stable_at_delays(spec: TuneSpec, params: dict[str, float], delay_s: float, s
     rows = [scen.row(k) for k in range(scen.size)] if scen else [{}]
     traj = simulate_batch(cfg, stack_params([default_params(cfg, delay_s=delay_s, **r)
                                              for r in rows]))  # fmt: skip
-    return ~diverged(cfg, traj)
+    return ~diverged(cfg, traj, watched_axes(spec))
 
 
 def _optax(spec, evaluate, record, x, lo, hi, width, its, n_con):
@@ -528,21 +553,21 @@ def _grid_rows(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int) -> dic
     obj = spec.objective()
     out = {q: np.empty(m) for q in spec.quantities()}
     status = np.empty(m, np.int32)
-    law = config_law(cfg) if {"delay_margin_s", "phase_margin_deg"} & set(out) else None
+    margins = [q for q in out if q in MARGIN_AXES]
+    law = config_law(cfg) if margins else None
     t0 = time.perf_counter()
     for a in range(0, m, chunk):
         b = min(a + chunk, m)
         idx = np.r_[np.arange(a, b), np.full(chunk - (b - a), b - 1)]
         over = {n: np.asarray(points[n])[idx] for n in names}
-        ps = [default_params(cfg, **{n: float(over[n][i]) for n in names}) for i in range(chunk)]
-        batch = stack_params(ps)
+        batch = _rows(cfg, chunk, over)
         met = simulate_batch(cfg, batch).metrics
         sl = slice(0, b - a)
         out["objective"][a:b] = np.asarray(objective_value(obj, met, cfg.duration_s))[sl]
         status[a:b] = np.asarray(met.status)[sl]
         if "hf_fraction" in out:
             out["hf_fraction"][a:b] = np.asarray(met.hf_fraction)[sl]
-        if "delay_margin_s" in out or "phase_margin_deg" in out:
+        if margins:
             pe = pe_levels(met.pe_alpha0, met.pe_alpha1, met.pe_gamma)
             learn = {k: np.asarray(getattr(batch, k)) for k in LEARNING_FIELDS}
             li = learning_inputs(learn, law)
@@ -551,10 +576,9 @@ def _grid_rows(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int) -> dic
                 np.asarray(cfg.kp)[None], np.asarray(cfg.ki)[None], **base, **pe, law=law,
                 **({} if isinstance(law, str) else li),
             )  # fmt: skip
-            for q, key in (("delay_margin_s", "plant_delay_margin_s"),
-                           ("phase_margin_deg", "plant_phase_margin_deg")):  # fmt: skip
-                if q in out:
-                    out[q][a:b] = an[key][:, AXIS_Q][sl]
+            for q in margins:
+                key = "plant_delay_margin_s" if q.startswith("delay") else "plant_phase_margin_deg"
+                out[q][a:b] = an[key][:, MARGIN_AXES[q]][sl]
     vals = np.stack([out[q] for q in spec.quantities()], -1)
     g, _ = normalised_constraints(spec, vals)
     feasible = (status == 0) & np.all(g <= 0, axis=-1)
@@ -614,7 +638,8 @@ def check(
         cfg = check_horizon(config_of(spec, over))
         rows = [scen.row(k) for k in range(scen.size)] if scen else None
         g = [cfg.gamma] * len(labels)  # the point's per-axis rates (default_params reads them)
-        lo, hi, _ = delay_bisection(g, iterations=iters, lo=1e-3, cfg=cfg, rows=rows)
+        lo, hi, _ = delay_bisection(g, iterations=iters, lo=1e-3, cfg=cfg, rows=rows,
+                                    axes=watched_axes(spec))  # fmt: skip
         stable = stable_at_delays(spec, params, dm_min, scen)
         disagree = ((lo >= dm_min) & ~stable) | ((hi <= dm_min) & stable)
         for k, row in enumerate(table):

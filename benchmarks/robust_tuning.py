@@ -1,0 +1,220 @@
+"""``hafc tune`` on a robust problem against what a user would pick instead (issue 19 item 6).
+
+The problem is ``sweeps/tune_robust_direct.toml``: the direct law's per-axis rates (gamma_p,
+gamma_q, gamma_r) and mu, four parameters, over twelve scenarios (damage cases 0, 1, 3, 4 at
+80, 100, 130 kt); the objective the softmax (T = 0.1) of the scenarios' ISE over the three axes,
+the predicted pitch delay margin >= 0.05 s at every scenario. Contenders, in this process, with
+warm compiled functions (each one's programs are compiled by a warm-up call first, outside
+every clock):
+
+- **tuner**: ``tune`` (its scan-free random starts, SQP, ``verify`` by simulation at every
+  scenario) then ``check``; its wall-clock ``T`` is the budget of the others;
+- **random search**: points uniform in the tuner's coordinates, ``--batch`` points x 12
+  scenarios per forward batch (``grid_values``: the same reduction and feasibility), batches until
+  ``T`` has passed; and the same with ``10 T`` (the reference the tuner must come within 2% of);
+- **Optuna TPE** (``optuna.samplers.TPESampler``, seeded, constraints by
+  ``Trial.set_constraint``): one trial is one batched evaluation of every scenario (12 runs),
+  trials until ``T`` has passed.
+
+Each contender's best feasible point (by the analysis at every scenario) is then checked by
+simulation at every scenario (stable at 0.05 s), outside the budgets: the contenders get the
+whole ``T`` for search, the tuner spends part of it on its own checks. Reported: the objectives,
+their ratios (``tuner / other``; the goal at most 0.95 at equal wall-clock, at most 1.02 against
+``10 T`` random search), runs, the load average.
+
+``nice python benchmarks/robust_tuning.py`` writes ``benchmarks/results/robust_tuning.json``
+(``--out``); ``--quick`` is a smoke run (the linear plant, two scenarios, tiny budgets).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEC = ROOT / "sweeps" / "tune_robust_direct.toml"
+QUICK = """
+name = "robust_quick"
+base = "{root}/configs/linear_damaged_wing.toml"
+[overrides]
+duration_s = 6.0
+doublet_start_s = 0.2
+doublet_half_period_s = 0.5
+pe_window_s = [0.2, 1.5]
+[tune]
+steps = 3
+starts = 2
+verify = 1
+check_iterations = 1
+reduce = "softmax"
+[tune.parameters]
+gamma_p = {{bounds = [10.0, 1e4], coords = "log"}}
+gamma_q = {{bounds = [10.0, 1e4], coords = "log"}}
+gamma_r = {{bounds = [10.0, 1e4], coords = "log"}}
+mu = {{bounds = [0.0, 0.5], coords = "linear"}}
+[tune.objective]
+ise_weights = [1.0, 1.0, 1.0]
+[tune.constraints]
+min_delay_margin_s = 0.05
+[scenarios]
+damage_case = [0, 4]
+"""
+
+
+def _points(spec, u):
+    """Run-parameter values (name -> (M,)) of unit-box points ``u (M, n)``."""
+    import jax.numpy as jnp
+
+    from hafc_jax.tuning.gradient import to_params
+    from hafc_jax.tuning.tuner import bounds_in_coords
+
+    lo, hi = bounds_in_coords(spec)
+    p = np.asarray(to_params(jnp.asarray(lo + (hi - lo) * u), spec.coords))
+    return {k: p[:, i] for i, k in enumerate(spec.names)}
+
+
+def _best(best, pts, res):
+    """Fold a batch's best feasible point into ``best`` (J, params)."""
+    J = np.where(res["feasible"], res["objective"], np.inf)
+    k = int(np.argmin(J))
+    if J[k] < best[0]:
+        best = (float(J[k]), {n: float(v[k]) for n, v in pts.items()})
+    return best
+
+
+def random_search(spec, scen, budget_s, batch, seed):
+    from hafc_jax.tuning.tuner import grid_values
+
+    rng = np.random.default_rng(seed)
+    best, runs, t0 = (np.inf, None), 0, time.perf_counter()
+    while time.perf_counter() - t0 < budget_s:
+        pts = _points(spec, rng.uniform(size=(batch, len(spec.names))))
+        res = grid_values(spec, pts, batch * scen.size, scen)
+        best, runs = _best(best, pts, res), runs + res["runs"]
+    return {"objective": best[0], "params": best[1], "runs": runs,
+            "seconds": time.perf_counter() - t0}  # fmt: skip
+
+
+def optuna_search(spec, scen, budget_s, seed):
+    import optuna
+
+    from hafc_jax.tuning.tuner import bounds_in_coords, grid_values
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    lo, hi = bounds_in_coords(spec)
+    store = {}
+
+    def objective(trial):
+        u = np.array([[trial.suggest_float(f"u{i}", 0.0, 1.0) for i in range(len(lo))]])
+        pts = _points(spec, u)
+        res = grid_values(spec, pts, scen.size, scen)
+        store[trial.number] = {n: float(v[0]) for n, v in pts.items()}
+        # constraints <= 0 are feasible: the worst normalised constraint, +1 where a run failed
+        viol = float(np.max(res["violation"][0])) if res["violation"].size else 0.0
+        c = viol + (1.0 if res["status"][0] != 0 else 0.0)
+        trial.set_user_attr("c", c)
+        trial.set_constraint("margins", c)  # feasible when <= 0 (TPE's constrained mode)
+        trial.set_user_attr("runs", int(res["runs"]))
+        return float(np.log(max(res["objective"][0], 1e-300)))
+
+    sampler = optuna.samplers.TPESampler(seed=seed)
+    study = optuna.create_study(sampler=sampler)
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < budget_s:
+        study.optimize(objective, n_trials=1)
+    feas = [t for t in study.trials if t.user_attrs["c"] <= 0]
+    best = min(feas, key=lambda t: t.value) if feas else None
+    return {"objective": float(np.exp(best.value)) if best else np.inf,
+            "params": store[best.number] if best else None, "trials": len(study.trials),
+            "runs": sum(t.user_attrs["runs"] for t in study.trials),
+            "seconds": time.perf_counter() - t0}  # fmt: skip
+
+
+def simulated(spec, scen, params):
+    """Stable at the constraint's delay in every scenario (one batch), and which are not."""
+    from hafc_jax.tuning.tuner import stable_at_delays
+
+    if params is None:
+        return {"stable_everywhere": False, "unstable": []}
+    ok = stable_at_delays(spec, params, spec.tune.constraints["min_delay_margin_s"], scen)
+    return {"stable_everywhere": bool(ok.all()),
+            "unstable": [scen.labels[k] for k in np.flatnonzero(~ok)]}  # fmt: skip
+
+
+def run(spec, batch, seed, reference_factor):
+    from hafc_jax.tuning.tuner import check, grid_values, scenarios_of, tune
+
+    scen = scenarios_of(spec)
+    # warm-up: every program each contender calls, compiled outside the clocks
+    t = time.perf_counter()
+    warm = tune(spec.model_copy(update={"tune": spec.tune.model_copy(update={"steps": 1})}),
+                progress=False)  # fmt: skip
+    if warm["best"] is not None:
+        check(spec, warm["best"]["params"], scen=scen)
+    u = np.full((1, len(spec.names)), 0.5)
+    grid_values(spec, _points(spec, np.repeat(u, batch, 0)), batch * scen.size, scen)
+    grid_values(spec, _points(spec, u), scen.size, scen)
+    warm_s = time.perf_counter() - t
+
+    t0 = time.perf_counter()
+    res = tune(spec, progress=False)
+    chk = check(spec, res["best"]["params"], scen=scen) if res["best"] else {}
+    budget = time.perf_counter() - t0
+    tuner = {"objective": res["best"]["objective"] if res["best"] else np.inf,
+             "params": res["best"]["params"] if res["best"] else None, "seconds": budget,
+             "iterations": res["calls"], "starts": res["starts"], "limits": res["limits"],
+             "check": chk}  # fmt: skip
+    out = {
+        "tuner": tuner,
+        "random": random_search(spec, scen, budget, batch, seed),
+        "optuna": optuna_search(spec, scen, budget, seed),
+        "random_10x": random_search(spec, scen, reference_factor * budget, batch, seed + 1),
+    }
+    for v in out.values():
+        v["simulated"] = simulated(spec, scen, v["params"])
+    J = tuner["objective"]
+    ratios = {k: J / out[k]["objective"] for k in ("random", "optuna", "random_10x")}
+    return {"spec": spec.name, "scenarios": list(scen.labels), "excluded": list(scen.excluded),
+            "budget_s": budget, "warm_up_s": warm_s, "batch": batch,
+            "reference_factor": reference_factor, "ratios_tuner_over": ratios,
+            **out}  # fmt: skip
+
+
+def main(argv=None):
+    import hafc_jax
+
+    hafc_jax.enable_x64()
+    from hafc_jax.tuning.spec import load_tune_spec, parse_tune_spec
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="smoke run (linear plant, tiny)")
+    ap.add_argument("--batch", type=int, default=32, help="random search points per batch")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "robust_tuning.json"))
+    a = ap.parse_args(argv)
+    load0 = os.getloadavg()
+    if a.quick:
+        spec = parse_tune_spec(QUICK.format(root=ROOT))
+        res = run(spec, batch=4, seed=a.seed, reference_factor=1.5)
+    else:
+        res = run(load_tune_spec(SPEC), batch=a.batch, seed=a.seed, reference_factor=10.0)
+    res["load_average"] = {"before": load0, "after": os.getloadavg()}
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps(res, indent=2, default=float))
+    for k in ("tuner", "random", "optuna", "random_10x"):
+        r = res[k]
+        print(f"{k:>10}: J = {r['objective']:.5g} in {r['seconds']:.1f} s "
+              f"({r.get('runs', '-')} runs), stable at the limit in every scenario: "
+              f"{r['simulated']['stable_everywhere']}")  # fmt: skip
+    print("tuner / other:", {k: round(v, 4) for k, v in res["ratios_tuner_over"].items()})
+    print(f"load average {res['load_average']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
