@@ -36,8 +36,8 @@ SCRIPTS = (
 NO_QUICK = ("gradient_cost",)
 # scripts that write results: in quick mode their --out goes to a temporary folder, so that a
 # smoke run never overwrites the committed results (float32 writes none then)
-WRITES = ("gtm_throughput", "device_scaling", "margins_speed", "sweep_throughput",
-          "tuning_study", "robust_tuning", "cluster_scaling", "cluster_faults", "report_load")  # fmt: skip
+WRITES = ("gtm_throughput", "device_scaling", "margins_speed", "sweep_throughput", "tuning_study",
+          "robust_tuning", "cluster_scaling", "cluster_faults", "report_load")  # fmt: skip
 
 
 def main(argv=None) -> int:
