@@ -3,24 +3,29 @@
 The problem is ``sweeps/tune_robust_direct.toml``: the direct law's per-axis rates (gamma_p,
 gamma_q, gamma_r) and mu, four parameters, over twelve scenarios (damage cases 0, 1, 3, 4 at
 80, 100, 130 kt); the objective the softmax (T = 0.1) of the scenarios' ISE over the three axes,
-the predicted pitch delay margin >= 0.05 s at every scenario. Contenders, in this process, with
-warm compiled functions (each one's programs are compiled by a warm-up call first, outside
+a predicted delay margin >= 0.05 s on every axis at every scenario. Contenders, in this process,
+with warm compiled functions (each one's programs are compiled by a warm-up call first, outside
 every clock):
 
-- **tuner**: ``tune`` (its scan-free random starts, SQP, ``verify`` by simulation at every
-  scenario) then ``check``; its wall-clock ``T`` is the budget of the others;
+- **tuner**: ``tune`` with ``verify = 0`` (the problem as the contenders see it: feasible by the
+  analysis' predicted margins at every scenario; its scan and SQP) then ``check``; its
+  wall-clock ``T`` is the budget of the others;
+- **tuner, verified**: the spec as it is (``verify = 3``: the answer stable in simulation at
+  the constraint's delay at every scenario, the predicted limit raised where it was not);
 - **random search**: points uniform in the tuner's coordinates, ``--batch`` points x 12
-  scenarios per forward batch (``grid_values``: the same reduction and feasibility), batches until
-  ``T`` has passed; and the same with ``10 T`` (the reference the tuner must come within 2% of);
+  scenarios per forward batch (``grid_values``: the same reduction and feasibility), batches
+  until ``T`` has passed; and the same with ``10 T`` (the reference the tuner must come within
+  2% of);
 - **Optuna TPE** (``optuna.samplers.TPESampler``, seeded, constraints by
   ``Trial.set_constraint``): one trial is one batched evaluation of every scenario (12 runs),
   trials until ``T`` has passed.
 
-Each contender's best feasible point (by the analysis at every scenario) is then checked by
-simulation at every scenario (stable at 0.05 s), outside the budgets: the contenders get the
-whole ``T`` for search, the tuner spends part of it on its own checks. Reported: the objectives,
-their ratios (``tuner / other``; the goal at most 0.95 at equal wall-clock, at most 1.02 against
-``10 T`` random search), runs, the load average.
+Every answer is then checked by simulation at every scenario (stable at 0.05 s), outside the
+budgets, and each contender's feasible points are checked in order of J (at most 64) for its
+best point that is also stable there: what the verified tuner is compared with. Reported: the
+objectives, their ratios (``tuner / other``; the goal at most 0.95 at equal wall-clock, at most
+1.02 against ``10 T`` random search; ``verified_*``: the verified tuner against the contenders'
+best verified points), runs, the load average.
 
 ``nice python benchmarks/robust_tuning.py`` writes ``benchmarks/results/robust_tuning.json``
 (``--out``); ``--quick`` is a smoke run (the linear plant, two scenarios, tiny budgets).
@@ -78,26 +83,30 @@ def _points(spec, u):
     return {k: p[:, i] for i, k in enumerate(spec.names)}
 
 
-def _best(best, pts, res):
-    """Fold a batch's best feasible point into ``best`` (J, params)."""
-    J = np.where(res["feasible"], res["objective"], np.inf)
-    k = int(np.argmin(J))
-    if J[k] < best[0]:
-        best = (float(J[k]), {n: float(v[k]) for n, v in pts.items()})
-    return best
+def _feasible(pts, res) -> list[tuple[float, dict]]:
+    """A batch's feasible points (by the analysis at every scenario) as (J, params)."""
+    return [(float(res["objective"][k]), {n: float(v[k]) for n, v in pts.items()})
+            for k in np.flatnonzero(res["feasible"])]  # fmt: skip
+
+
+def _result(found: list, runs: int, seconds: float, **extra) -> dict:
+    found = sorted(found, key=lambda f: f[0])
+    best = found[0] if found else (np.inf, None)
+    return {"objective": best[0], "params": best[1], "runs": runs, "seconds": seconds,
+            "feasible_points": found[:64], **extra}  # fmt: skip
 
 
 def random_search(spec, scen, budget_s, batch, seed):
     from hafc_jax.tuning.tuner import grid_values
 
     rng = np.random.default_rng(seed)
-    best, runs, t0 = (np.inf, None), 0, time.perf_counter()
+    found, runs, t0 = [], 0, time.perf_counter()
     while time.perf_counter() - t0 < budget_s:
         pts = _points(spec, rng.uniform(size=(batch, len(spec.names))))
         res = grid_values(spec, pts, batch * scen.size, scen)
-        best, runs = _best(best, pts, res), runs + res["runs"]
-    return {"objective": best[0], "params": best[1], "runs": runs,
-            "seconds": time.perf_counter() - t0}  # fmt: skip
+        found += _feasible(pts, res)
+        runs += res["runs"]
+    return _result(found, runs, time.perf_counter() - t0)
 
 
 def optuna_search(spec, scen, budget_s, seed):
@@ -107,32 +116,26 @@ def optuna_search(spec, scen, budget_s, seed):
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     lo, hi = bounds_in_coords(spec)
-    store = {}
+    found = []
 
     def objective(trial):
         u = np.array([[trial.suggest_float(f"u{i}", 0.0, 1.0) for i in range(len(lo))]])
         pts = _points(spec, u)
         res = grid_values(spec, pts, scen.size, scen)
-        store[trial.number] = {n: float(v[0]) for n, v in pts.items()}
+        found.extend(_feasible(pts, res))
         # constraints <= 0 are feasible: the worst normalised constraint, +1 where a run failed
         viol = float(np.max(res["violation"][0])) if res["violation"].size else 0.0
-        c = viol + (1.0 if res["status"][0] != 0 else 0.0)
-        trial.set_user_attr("c", c)
-        trial.set_constraint("margins", c)  # feasible when <= 0 (TPE's constrained mode)
+        trial.set_constraint("margins", viol + (1.0 if res["status"][0] != 0 else 0.0))
         trial.set_user_attr("runs", int(res["runs"]))
         return float(np.log(max(res["objective"][0], 1e-300)))
 
-    sampler = optuna.samplers.TPESampler(seed=seed)
-    study = optuna.create_study(sampler=sampler)
+    study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed))
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < budget_s:
         study.optimize(objective, n_trials=1)
-    feas = [t for t in study.trials if t.user_attrs["c"] <= 0]
-    best = min(feas, key=lambda t: t.value) if feas else None
-    return {"objective": float(np.exp(best.value)) if best else np.inf,
-            "params": store[best.number] if best else None, "trials": len(study.trials),
-            "runs": sum(t.user_attrs["runs"] for t in study.trials),
-            "seconds": time.perf_counter() - t0}  # fmt: skip
+    seconds = time.perf_counter() - t0
+    runs = sum(t.user_attrs["runs"] for t in study.trials)
+    return _result(found, runs, seconds, trials=len(study.trials))
 
 
 def simulated(spec, scen, params):
@@ -144,6 +147,27 @@ def simulated(spec, scen, params):
     ok = stable_at_delays(spec, params, spec.tune.constraints["min_delay_margin_s"], scen)
     return {"stable_everywhere": bool(ok.all()),
             "unstable": [scen.labels[k] for k in np.flatnonzero(~ok)]}  # fmt: skip
+
+
+def best_verified(spec, scen, found: list) -> dict:
+    """The lowest-J feasible point that is also stable at the constraint's delay in every
+    scenario (``found`` in order of J)."""
+    for k, (J, params) in enumerate(found):
+        if simulated(spec, scen, params)["stable_everywhere"]:
+            return {"objective": J, "params": params, "rank": k, "checked": k + 1}
+    return {"objective": np.inf, "params": None, "rank": None, "checked": len(found)}
+
+
+def timed_tune(spec, scen):
+    from hafc_jax.tuning.tuner import check, tune
+
+    t0 = time.perf_counter()
+    res = tune(spec, progress=False)
+    chk = check(spec, res["best"]["params"], scen=scen) if res["best"] else {}
+    best = res["best"] or {}
+    return {"objective": best.get("objective", np.inf), "params": best.get("params"),
+            "seconds": time.perf_counter() - t0, "iterations": res["calls"],
+            "starts": res["starts"], "limits": res["limits"], "check": chk}  # fmt: skip
 
 
 def run(spec, batch, seed, reference_factor):
@@ -161,24 +185,24 @@ def run(spec, batch, seed, reference_factor):
     grid_values(spec, _points(spec, u), scen.size, scen)
     warm_s = time.perf_counter() - t
 
-    t0 = time.perf_counter()
-    res = tune(spec, progress=False)
-    chk = check(spec, res["best"]["params"], scen=scen) if res["best"] else {}
-    budget = time.perf_counter() - t0
-    tuner = {"objective": res["best"]["objective"] if res["best"] else np.inf,
-             "params": res["best"]["params"] if res["best"] else None, "seconds": budget,
-             "iterations": res["calls"], "starts": res["starts"], "limits": res["limits"],
-             "check": chk}  # fmt: skip
+    unverified = spec.model_copy(update={"tune": spec.tune.model_copy(update={"verify": 0})})
+    tuner = timed_tune(unverified, scen)
+    budget = tuner["seconds"]
     out = {
         "tuner": tuner,
+        "tuner_verified": timed_tune(spec, scen),
         "random": random_search(spec, scen, budget, batch, seed),
         "optuna": optuna_search(spec, scen, budget, seed),
         "random_10x": random_search(spec, scen, reference_factor * budget, batch, seed + 1),
     }
     for v in out.values():
         v["simulated"] = simulated(spec, scen, v["params"])
-    J = tuner["objective"]
+        if "feasible_points" in v:
+            v["verified"] = best_verified(spec, scen, v.pop("feasible_points"))
+    J, Jv = out["tuner"]["objective"], out["tuner_verified"]["objective"]
     ratios = {k: J / out[k]["objective"] for k in ("random", "optuna", "random_10x")}
+    ratios |= {f"verified_{k}": Jv / out[k]["verified"]["objective"]
+               for k in ("random", "optuna", "random_10x")}  # fmt: skip
     return {"spec": spec.name, "scenarios": list(scen.labels), "excluded": list(scen.excluded),
             "budget_s": budget, "warm_up_s": warm_s, "batch": batch,
             "reference_factor": reference_factor, "ratios_tuner_over": ratios,
@@ -206,11 +230,13 @@ def main(argv=None):
     res["load_average"] = {"before": load0, "after": os.getloadavg()}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=2, default=float))
-    for k in ("tuner", "random", "optuna", "random_10x"):
+    for k in ("tuner", "tuner_verified", "random", "optuna", "random_10x"):
         r = res[k]
-        print(f"{k:>10}: J = {r['objective']:.5g} in {r['seconds']:.1f} s "
+        v = r.get("verified")
+        ver = f"; best verified J = {v['objective']:.5g} (rank {v['rank']})" if v else ""
+        print(f"{k:>14}: J = {r['objective']:.5g} in {r['seconds']:.1f} s "
               f"({r.get('runs', '-')} runs), stable at the limit in every scenario: "
-              f"{r['simulated']['stable_everywhere']}")  # fmt: skip
+              f"{r['simulated']['stable_everywhere']}{ver}")  # fmt: skip
     print("tuner / other:", {k: round(v, 4) for k, v in res["ratios_tuner_over"].items()})
     print(f"load average {res['load_average']}")
     return 0

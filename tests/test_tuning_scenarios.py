@@ -233,3 +233,19 @@ def test_the_verified_answer_is_stable_at_the_limit_in_every_scenario(tmp_path):
     assert all(r["feasible_by_analysis"] for r in chk["scenarios"])
     assert all(r["delay_margin_s"] >= res["limits"]["min_delay_margin_s"] for r in chk["scenarios"])
     assert stable_at_delays(spec, best["params"], 0.05, scen).all()
+
+
+def test_every_law_of_the_comparison_has_a_predicted_margin_to_hold():
+    """The law table's cases (studies/laws.py) parse, and each one's laws have a bounded
+    linear analysis: the predicted margin the requirement needs (no simulation)."""
+    from hafc_jax.closed_loop import structure
+    from hafc_jax.cli.main import main
+    from hafc_jax.studies.laws import CASES, spec_of
+    from hafc_jax.tuning.objective import law_of
+    from hafc_jax.tuning.tuner import config_of
+
+    for case in CASES:
+        spec = spec_of(case)
+        assert spec.scenarios.size == 12 and len(spec.names) >= 4, case
+        assert law_of(structure(config_of(spec))) is not None, case
+    assert main(["study", "laws", "--laws", "direct,nope"]) == 2

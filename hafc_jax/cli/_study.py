@@ -1,4 +1,4 @@
-"""``hafc study prediction|claims|robust``: the studies behind the README's numbers, as commands.
+"""``hafc study prediction|claims|robust|laws``: the studies behind the README's numbers.
 
 - ``hafc study prediction [--plant linear|gtm] [--gains soft|study] [--quick] [--out DIR]``:
   the prediction-vs-simulation study (``hafc_jax.studies.prediction``; docs/analysis.md): the
@@ -12,6 +12,9 @@
 - ``hafc study robust [--spec S] [--results F] [--min-delay-margin 0.05] [--out DIR]``: the
   single-case design against the robust design over damage cases and speeds
   (``hafc_jax.studies.robust``; docs/study.md).
+- ``hafc study laws [--quick] [--laws a,b] [--out DIR]``: every law with a bounded linear
+  analysis tuned for the same twelve scenarios under the same verified margin requirement, and
+  the single-case design against the robust one (``hafc_jax.studies.laws``; docs/study.md).
 """
 
 from __future__ import annotations
@@ -80,13 +83,26 @@ def add_parser(subparsers) -> None:
                     help="the requirement on plant_delay_margin_s:q, s (default 0.05)")  # fmt: skip
     rb.add_argument("--out", default="out/study", help="where robust_direct.{json,md} go")
     rb.set_defaults(func=run_robust)
+    lw = sub.add_parser(
+        "laws",
+        help="every law robust-tuned for the same scenarios and requirement (the law table)",
+        description="Tune each law (direct e-mod, sigma-mod, optimal control modification, "
+        "hybrid RLS, Lyapunov indirect) for damage cases 0, 1, 3, 4 x 80, 100, 130 kt under a "
+        "predicted delay margin >= 0.05 s on every axis at every scenario, verified by "
+        "simulation; and the direct law tuned for case 4 at 100 kt alone, checked on the set "
+        "(hafc_jax.studies.laws; about 10 min on 2 cores; --quick: a smoke run).",
+    )
+    lw.add_argument("--quick", action="store_true", help="a smoke run (6 s, 4 steps)")
+    lw.add_argument("--laws", default="", help="comma-separated cases (default: all)")
+    lw.add_argument("--out", default="out/study", help="where robust_laws.{json,md} go")
+    lw.set_defaults(func=run_laws)
     p.set_defaults(func=lambda args: _usage(p))
 
 
 def _usage(p) -> int:
     from hafc_jax.cli.main import UserError
 
-    raise UserError("name a study: prediction, claims or robust (hafc study --help)")
+    raise UserError("name a study: prediction, claims, robust or laws (hafc study --help)")
 
 
 def run_prediction(args) -> int:
@@ -147,5 +163,25 @@ def run_robust(args) -> int:
         raise UserError(str(exc)) from None
     print(robust.markdown(study))
     for p in robust.write(study, args.out):
+        print(f"wrote {p}")
+    return 0
+
+
+def run_laws(args) -> int:
+    from hafc_jax.cli.main import UserError
+    from hafc_jax.plotting import OutputPathError, check_output_dir
+    from hafc_jax.studies import laws
+
+    cases = tuple(c for c in args.laws.split(",") if c) or tuple(laws.CASES)
+    unknown = [c for c in cases if c not in laws.CASES]
+    if unknown:
+        raise UserError(f"--laws: unknown case {unknown[0]!r} (known: {', '.join(laws.CASES)})")
+    try:
+        check_output_dir(args.out)
+    except OutputPathError as exc:
+        raise UserError(f"--out: {exc}") from None
+    study = laws.compare(quick=args.quick, cases=cases)
+    print(laws.markdown(study))
+    for p in laws.write(study, args.out):
         print(f"wrote {p}")
     return 0

@@ -32,13 +32,16 @@
     trust_min = 1e-3                # sqp: a start is converged below this radius
     backoff = 1e-3                  # sqp: aim at g = -backoff (normalised) inside each
                                     # linearised constraint
-    verify = 0                      # > 0: with min_delay_margin_s, check the converged best by
+    verify = 3                      # > 0: with min_delay_margin_s, check the converged best by
                                     # one run with that pure delay (studies.prediction's
                                     # divergence test); if it is not stable, raise the
                                     # predicted margin's limit by verify_step and go on; once
                                     # a raised limit holds, bisect the bracket once (its
                                     # midpoint; a failure there keeps the verified answer);
-                                    # at most this many checks (tuner.next_limit)
+                                    # at most this many checks (tuner.next_limit). Unset:
+                                    # 3 where the horizon holds the check's windows (doublet
+                                    # end + 4.5 s), else 0 with a one-line note (safe by
+                                    # default; verify = 0 turns it off)
     verify_step = 0.05              # relative raise of the limit after a failed check
     scan = 0                        # > 0: initial design, scan^n forward runs (one batch) at
                                     # the cell centres of the box choose the starts (instead
@@ -137,7 +140,7 @@ class TuneTable(_Frozen):
     trust_max: float = 0.3
     trust_min: float = 1e-3
     backoff: float = 1e-3
-    verify: int = 0
+    verify: int | None = None  # None: tuner.verify_rounds' default
     verify_step: float = 0.05
     scan: int = 0
     log_objective: bool = True
@@ -226,7 +229,7 @@ def _check(spec: TuneSpec) -> TuneSpec:
         raise TuneSpecError("steps, starts and multiplier_every must be >= 1")
     if not 0 < t.trust_min <= t.trust_radius <= t.trust_max <= 1 or t.backoff < 0:
         raise TuneSpecError("need 0 < trust_min <= trust_radius <= trust_max <= 1, backoff >= 0")
-    if t.verify < 0 or not t.verify_step > 0:
+    if (t.verify is not None and t.verify < 0) or not t.verify_step > 0:
         raise TuneSpecError("verify must be >= 0 and verify_step > 0")
     if t.scan < 0 or t.scan ** len(t.parameters) > 4096:
         raise TuneSpecError(f"scan must be >= 0 with scan^n <= 4096 points, got {t.scan}")

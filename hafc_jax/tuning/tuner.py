@@ -289,13 +289,14 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         return it == t.steps or bool(t.patience and since >= t.patience)
 
     verify_runs, rounds = 0, []
+    n_verify, verify_note = verify_rounds(spec, cfg)
     st = None
     if t.method == "sqp":
         x, st = _sqp(t, evaluate, record, x, lo, width, its, n_con=n_con)
     else:
         x = _optax(spec, evaluate, record, x, lo, hi, width, its, n_con)
     key = "min_delay_margin_s"
-    while t.verify and key in limits:
+    while n_verify and key in limits:
         hist = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
         best = best_feasible(spec, hist, limits)
         if best is None:
@@ -304,7 +305,7 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         verify_runs += 1
         rounds.append({"limit": limits[key], "params": best["params"], "stable": stable,
                        "iteration": len(rows), "best": best, "limits": dict(limits)})  # fmt: skip
-        if len(rounds) >= t.verify or len(rows) >= t.steps + 1:
+        if len(rounds) >= n_verify or len(rows) >= t.steps + 1:
             break  # out of checks / steps: reported as it is
         new = next_limit([(r["limit"], r["stable"]) for r in rounds], t.verify_step)
         if new is None:
@@ -340,7 +341,8 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         best["scenarios"] = scenario_table(spec, scen, hist, best)
     return {"history": hist, "best": best, "calls": len(rows), "starts": n_starts,
             "scan": scan, "limits": limits, "verify_runs": verify_runs,
-            "verify_rounds": rounds, "scenarios": list(scen.labels) if scen else [],
+            "verify_rounds": rounds, "verify_note": verify_note,
+            "scenarios": list(scen.labels) if scen else [],
             "excluded": list(scen.excluded) if scen else []}  # fmt: skip
 
 
@@ -372,6 +374,26 @@ def next_limit(rounds: list[tuple[float, bool]], step: float) -> float | None:
     if (hi - lo) / lo <= 0.5 * step * (1.0 + 1e-9):
         return None
     return 0.5 * (lo + hi)
+
+
+DEFAULT_VERIFY = 3  # checks by simulation when the spec does not set verify
+
+
+def verify_rounds(spec: TuneSpec, cfg=None) -> tuple[int, str]:
+    """How many checks by simulation ``verify`` makes, and a note when the default was turned
+    off: the spec's number where it sets one; unset, ``DEFAULT_VERIFY`` with a delay-margin
+    constraint on a horizon that holds the divergence test's windows, else 0 (with the note
+    where the horizon is what stops it)."""
+    t = spec.tune
+    if t.verify is not None:
+        return t.verify, ""
+    if "min_delay_margin_s" not in t.constraints:
+        return 0, ""
+    try:
+        check_horizon(cfg or config_of(spec))
+    except ConfigError as exc:
+        return 0, f"not verified by simulation (the default verify = {DEFAULT_VERIFY}): {exc}"
+    return DEFAULT_VERIFY, ""
 
 
 def needs_horizon(spec: TuneSpec, final_check: bool = True) -> None:
