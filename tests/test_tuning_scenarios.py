@@ -194,6 +194,13 @@ def test_constraints_hold_at_every_scenario_and_the_file_keeps_them(tmp_path):
     assert best["objective"] == pytest.approx(float(np.where(feas, it["objective"], np.inf).min()))
     assert [r["scenario"] for r in best["scenarios"]] == d["scenarios"]
     assert min(r["delay_margin_s"] for r in best["scenarios"]) >= 0.05
+    # its plot: a panel with the answer at every scenario (a bar each, at that scenario's J)
+    from hafc_jax.plotting.tuning import tune_figure
+
+    panel = tune_figure(d).axes[-2]  # the bars; the margin markers on its twin, last
+    heights = [b.get_height() for b in panel.patches]
+    np.testing.assert_allclose(heights, [r["objective"] for r in best["scenarios"]], rtol=1e-12)
+    assert main(["plot", str(out), "-o", str(tmp_path / "r.png")]) == 0
 
 
 def test_a_scenario_that_does_not_trim_is_named_and_left_out(tmp_path, capsys):
@@ -238,8 +245,8 @@ def test_the_verified_answer_is_stable_at_the_limit_in_every_scenario(tmp_path):
 def test_every_law_of_the_comparison_has_a_predicted_margin_to_hold():
     """The law table's cases (studies/laws.py) parse, and each one's laws have a bounded
     linear analysis: the predicted margin the requirement needs (no simulation)."""
-    from hafc_jax.closed_loop import structure
     from hafc_jax.cli.main import main
+    from hafc_jax.closed_loop import structure
     from hafc_jax.studies.laws import CASES, spec_of
     from hafc_jax.tuning.objective import law_of
     from hafc_jax.tuning.tuner import config_of
@@ -249,3 +256,19 @@ def test_every_law_of_the_comparison_has_a_predicted_margin_to_hold():
         assert spec.scenarios.size == 12 and len(spec.names) >= 4, case
         assert law_of(structure(config_of(spec))) is not None, case
     assert main(["study", "laws", "--laws", "direct,nope"]) == 2
+
+
+def test_the_tuner_verifies_by_default_where_the_horizon_allows(tmp_path):
+    """Issue 19 item 5: a spec that does not set ``verify`` gets 3 checks by simulation on a
+    horizon that holds the divergence test's windows, and on a shorter one none with a note
+    that says why; a spec's own number is kept (no simulation)."""
+    from hafc_jax.tuning.tuner import DEFAULT_VERIFY, verify_rounds
+
+    short = _spec(tmp_path, name="short.toml")  # 1.5 s
+    n, note = verify_rounds(short)
+    assert n == 0 and "not verified by simulation" in note and "doublet end + 4.5 s" in note
+    long = _spec(tmp_path, name="long.toml", **{"duration_s = 1.5": "duration_s = 6.0"})
+    assert verify_rounds(long) == (DEFAULT_VERIFY, "") and DEFAULT_VERIFY == 3
+    off = _spec(tmp_path, name="off.toml", **{"duration_s = 1.5": "duration_s = 6.0",
+                                              "steps = 3": "steps = 3\nverify = 0"})  # fmt: skip
+    assert verify_rounds(off) == (0, "")

@@ -101,7 +101,7 @@ def run(args) -> int:
                 w.write_json("excluded", list(scen.excluded))
                 w.write_json("reduce", spec.tune.reduce)
             res = tune(spec, store=w, progress=not args.no_progress)
-            if res["verify_note"]:
+            if res.get("verify_note"):
                 print(f"hafc tune: {res['verify_note']}", file=sys.stderr)
         except ConfigError as exc:  # e.g. verify on a horizon too short for its check
             w.close()  # refused: nothing is left behind (the file, the folder made for it)

@@ -1,5 +1,7 @@
 """Figures of a tune file (``hafc plot OUT.tune.h5``): the objective and each constraint per
-iteration for every start, and the paths over the objective map (two parameters)."""
+iteration for every start, the paths over the objective map (two parameters), and, for a tune
+over a scenario set, the answer at every scenario (its objective and tightest predicted
+margin, the binding scenario marked)."""
 
 from __future__ import annotations
 
@@ -25,8 +27,10 @@ def tune_figure(data: dict, title: str = "") -> Figure:
     cons, limits, qs = data["constraints"], data["limits"], data["quantities"]
     has_map = "map" in data and len(names) == 2
     ncol = 2 if has_map or len(names) == 2 else 1
-    nrow = 1 + len(cons)
-    fig = Figure(figsize=(6.0 * ncol, 2.6 * nrow), layout="constrained")
+    per_scenario = (data.get("best") or {}).get("scenarios")
+    nrow = 1 + len(cons) + (1 if per_scenario else 0)
+    fig = Figure(figsize=(6.0 * ncol, 2.6 * nrow + (0.8 if per_scenario else 0.0)),
+                 layout="constrained")  # fmt: skip
     gs = fig.add_gridspec(nrow, ncol)
     J = it["objective"]  # (T, N)
     T, N = J.shape
@@ -57,7 +61,7 @@ def tune_figure(data: dict, title: str = "") -> Figure:
         a.legend(fontsize=7)
     fig.axes[-1].set_xlabel("iteration")
     if ncol == 2:
-        m = fig.add_subplot(gs[:, 1])
+        m = fig.add_subplot(gs[: 1 + len(cons), 1])
         sx = lambda v: _shown(v, coords[0])  # noqa: E731
         sy = lambda v: _shown(v, coords[1])  # noqa: E731
         if has_map:
@@ -86,6 +90,33 @@ def tune_figure(data: dict, title: str = "") -> Figure:
         m.set_xlabel(_coord_label(names[0], coords[0]))
         m.set_ylabel(_coord_label(names[1], coords[1]))
         m.set_title("paths over the objective map (hatched: infeasible)" if has_map else "paths")
+    if per_scenario:
+        _scenario_panel(fig.add_subplot(gs[-1, :]), per_scenario, cons, limits, data)
     if title:
         fig.suptitle(title)
     return fig
+
+
+def _scenario_panel(ax, rows: list[dict], cons, limits, data: dict) -> None:
+    """The answer at every scenario: its objective (bars, log) and its tightest predicted
+    margin relative to its limit (markers, right axis; below 1: violated)."""
+    from ..tuning.spec import CONSTRAINTS
+
+    x = np.arange(len(rows))
+    J = np.array([r["objective"] for r in rows])
+    worst = int(np.argmax(J))
+    ax.bar(x, J, color=["C3" if k == worst else "C0" for k in x])
+    ax.set_yscale("log")
+    ax.set_ylabel("J at the scenario")
+    ax.set_xticks(x, [r["scenario"].replace(", ", "\n") for r in rows], fontsize=7)
+    used = (data.get("verify") or {}).get("limits", {})
+    mins = [(CONSTRAINTS[c][0], used.get(c, lim)) for c, lim in zip(cons, limits, strict=True)
+            if CONSTRAINTS[c][1] == "min"]  # fmt: skip
+    if mins:
+        tw = ax.twinx()
+        ratio = [min(r[q] / lim for q, lim in mins) for r in rows]
+        tw.plot(x, ratio, "ko", ms=5, label="tightest margin / its limit")
+        tw.axhline(1.0, color="k", ls="--", lw=1)
+        tw.set_ylabel("margin / limit")
+        tw.legend(fontsize=7, loc="upper left")
+    ax.set_title(f"the answer at every scenario (red: the worst J, {rows[worst]['scenario']})")

@@ -159,19 +159,22 @@ def markdown(study: dict) -> str:
         f"{study['run']['duration_s']:g} s runs on the GTM.",
         "",
         "| law | design | worst J | mean J | binding scenario | worst predicted DM (s) "
-        "| violated in | tune (s) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| unstable at 0.05 s (simulation) | verified by the tuner | tune (s), iterations |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
+    n = len(study["scenarios"])
     for r in rows:
         if r.get("params") is None:
-            lines.append(f"| {r['law']} | no feasible design | | | | | | "
-                         f"{r['seconds_to_tune']:.0f} |")  # fmt: skip
+            lines.append(f"| {r['law']} | no feasible design | | | | | | | "
+                         f"{r['seconds_to_tune']:.0f}, {r['iterations']} |")  # fmt: skip
             continue
         design = ", ".join(f"{k} {v:.4g}" for k, v in r["params"].items())
+        unstable = sum(not s.get("stable_at_min_delay", True) for s in r["scenarios"])
         lines.append(
             f"| {r['law']} | {design} | {r['worst_objective']:.3g} | {r['mean_objective']:.3g} "
-            f"| {r['binding']} | {r['worst_predicted_dm_s']:.4f} | {len(r['violated_in'])} "
-            f"of {len(study['scenarios'])} | {r['seconds_to_tune']:.0f} |"
+            f"| {r['binding']} | {r['worst_predicted_dm_s']:.4f} | {unstable} of {n} "
+            f"| {'yes' if r['verified'] else 'no'} | {r['seconds_to_tune']:.0f}, "
+            f"{r['iterations']} |"
         )
     if "price_of_robustness" in study:
         lines += ["", "Price of robustness (J in case 4 at 100 kt, robust direct design / "
