@@ -1,6 +1,6 @@
 """``hafc tune`` on a robust problem against what a user would pick instead (issue 19 item 6).
 
-The problem is ``sweeps/tune_robust_direct.toml``: the direct law's per-axis rates (gamma_p,
+The problem is ``sweeps/tune/robust_direct.toml``: the direct law's per-axis rates (gamma_p,
 gamma_q, gamma_r) and mu, four parameters, over twelve scenarios (damage cases 0, 1, 3, 4 at
 80, 100, 130 kt); the objective the softmax (T = 0.1) of the scenarios' ISE over the three axes,
 a predicted delay margin >= 0.05 s on every axis at every scenario. Contenders, in this process,
@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-SPEC = ROOT / "sweeps" / "tune_robust_direct.toml"
+SPEC = ROOT / "sweeps" / "tune" / "robust_direct.toml"
 QUICK = """
 name = "robust_quick"
 base = "{root}/configs/linear_damaged_wing.toml"

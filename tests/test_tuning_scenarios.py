@@ -272,3 +272,44 @@ def test_the_tuner_verifies_by_default_where_the_horizon_allows(tmp_path):
     off = _spec(tmp_path, name="off.toml", **{"duration_s = 1.5": "duration_s = 6.0",
                                               "steps = 3": "steps = 3\nverify = 0"})  # fmt: skip
     assert verify_rounds(off) == (0, "")
+
+
+def test_hafc_grad_gives_the_tuners_first_iterate_over_the_scenarios(tmp_path, capsys):
+    """``hafc grad`` on a scenario spec: each start's reduced objective and worst margin are the
+    tuner's first iterate (the same rows, another entry point), and its per-scenario values
+    reduce to them in NumPy."""
+    import json
+
+    from hafc_jax.cli.main import main
+    from hafc_jax.tuning.tuner import tune
+
+    spec = _spec(tmp_path, reduce="cvar")
+    assert main(["grad", str(tmp_path / "s.toml"), "--json"]) == 0
+    points = json.loads(capsys.readouterr().out)["points"]
+    first = tune(spec.model_copy(update={"tune": spec.tune.model_copy(update={"steps": 0})}),
+                 progress=False)["history"]  # fmt: skip
+    for k, pt in enumerate(points):
+        per = [s["values"] for s in pt["scenarios"]]
+        assert len(per) == 4
+        np.testing.assert_allclose(pt["values"]["objective"], first["objective"][0, k],
+                                   rtol=1e-12)  # fmt: skip
+        J = np.array([[s["objective"] for s in per]])
+        want = reduction_weights(J, np.full(4, 0.25), "cvar", level=0.8)[0][0]
+        np.testing.assert_allclose(pt["values"]["objective"], want, rtol=1e-12)
+        dm = min(s["delay_margin_s"] for s in per)
+        assert pt["values"]["delay_margin_s"] == dm
+
+
+def test_the_shipped_tune_specs_parse_from_anywhere(tmp_path, monkeypatch):
+    """``sweeps/tune/*.toml`` (kept out of ``sweeps/*.toml``, which ``hafc paper`` runs): each
+    parses from another working directory, its base found above the spec's folder."""
+    from pathlib import Path
+
+    from hafc_jax.tuning.spec import load_tune_spec
+
+    specs = sorted((Path(__file__).resolve().parents[1] / "sweeps" / "tune").glob("*.toml"))
+    assert specs
+    monkeypatch.chdir(tmp_path)
+    for p in specs:
+        spec = load_tune_spec(p)
+        assert Path(spec.base).is_file() and spec.scenarios is not None, p

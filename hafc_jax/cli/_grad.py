@@ -3,7 +3,11 @@
 At the tune spec's starting points, those ``hafc tune`` starts from (the best points of its
 ``scan`` where the spec has one, else ``[tune.parameters]``' ``start`` lists or its random
 starts): the objective, the constrained quantities, and their derivatives with respect to each
-tuned parameter in its coordinates (``d/d ln p`` for log parameters), one batched call.
+tuned parameter in its coordinates (``d/d ln p`` for log parameters), one batched call. With
+a ``[scenarios]`` set, every point runs every scenario in that call: each point's values are
+the tuner's (the reduced objective, the worst of each other quantity) with their gradients (the
+objective's reduced by the weights, each other quantity's at its worst scenario), and its
+``scenarios`` list holds every scenario's own.
 """
 
 from __future__ import annotations
@@ -54,38 +58,53 @@ def load(args):
 def run(args) -> int:
     import numpy as np
 
+    from ..closed_loop import ConfigError
     from ..tuning import evaluate
     from ..tuning.gradient import to_params
-    from ..tuning.tuner import config_of, scan_starts, start_points
+    from ..tuning.tuner import config_of, scan_starts, scenarios_of, start_points
+    from .main import UserError
 
     spec = load(args)
     cfg = config_of(spec)
+    try:
+        scen = scenarios_of(spec, cfg)
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
     # the points `hafc tune` would start from: the scan's best where the spec has one
-    x = scan_starts(spec)[0] if spec.tune.scan else start_points(spec)
+    x = scan_starts(spec, scen)[0] if spec.tune.scan else start_points(spec)
     p = np.asarray(to_params(x, spec.coords))
+    rows = np.repeat(p, scen.size, 0) if scen else p
     res = evaluate(
-        cfg, {n: p[:, i] for i, n in enumerate(spec.names)},
+        cfg, {n: rows[:, i] for i, n in enumerate(spec.names)},
         coords=dict(zip(spec.names, spec.coords, strict=True)), quantities=spec.quantities(),
         objective=spec.objective(), mode=spec.tune.mode,
+        base=scen.overrides(len(p)) if scen else None,
     )  # fmt: skip
     v, j = np.asarray(res.values), np.asarray(res.jacobian)
     status = np.asarray(res.metrics.status)
     wrt = [f"d/d{'ln ' if c == 'log' else ''}{n}" for n, c in zip(spec.names, spec.coords,
                                                                strict=True)]  # fmt: skip
-    points = []
-    for k in range(v.shape[0]):
-        points.append({
-            "params": dict(zip(spec.names, map(float, p[k]), strict=True)),
-            "status": int(status[k]),
-            "values": dict(zip(res.quantities, map(float, v[k]), strict=True)),
-            "gradient": {q: dict(zip(wrt, map(float, j[k, i]), strict=True))
+
+    def entry(params, st, vals, jac):
+        return {
+            "params": dict(zip(spec.names, map(float, params), strict=True)), "status": int(st),
+            "values": dict(zip(res.quantities, map(float, vals), strict=True)),
+            "gradient": {q: dict(zip(wrt, map(float, jac[i]), strict=True))
                          for i, q in enumerate(res.quantities)},
-        })  # fmt: skip
+        }  # fmt: skip
+
+    if scen:
+        points = _robust_points(spec, scen, p, v, j, status, entry)
+    else:
+        points = [entry(p[k], status[k], v[k], j[k]) for k in range(v.shape[0])]
     if args.json:
         print(json.dumps({"mode": res.mode, "coords": list(spec.coords), "points": points},
                          indent=2))  # fmt: skip
         return 0
     print(f"mode: {res.mode}")
+    if scen:
+        print(f"over {scen.size} scenarios: the objective is their {spec.tune.reduce}, each "
+              "other quantity the worst (--json: every scenario)")  # fmt: skip
     for pt in points:
         head = ", ".join(f"{n} = {val:.6g}" for n, val in pt["params"].items())
         print(f"{head} (status {pt['status']}):")
@@ -93,3 +112,26 @@ def run(args) -> int:
             g = "  ".join(f"{w} {d:+.6g}" for w, d in pt["gradient"][q].items())
             print(f"  {q} = {val:.6g}   {g}")
     return 0
+
+
+def _robust_points(spec, scen, p, v, j, status, entry) -> list[dict]:
+    """Per point: the tuner's values over the scenarios with their gradients (module
+    docstring), and every scenario's own under ``scenarios``."""
+    import numpy as np
+
+    from ..sweep.robust import larger_is_better
+    from ..tuning.tuner import _reduce_scenarios
+
+    worst, dJ, st, vs, ss, js = _reduce_scenarios(spec, scen, v, j, status)
+    out = []
+    for k in range(len(p)):
+        jac = np.empty(js.shape[2:])
+        jac[0] = dJ[k]
+        for i, q in enumerate(spec.quantities()[1:], start=1):
+            s = int(np.argmin(vs[k, :, i]) if larger_is_better(q) else np.argmax(vs[k, :, i]))
+            jac[i] = js[k, s, i]
+        pt = entry(p[k], st[k], worst[k], jac)
+        pt["scenarios"] = [{"scenario": lb, **entry(p[k], ss[k, s], vs[k, s], js[k, s])}
+                           for s, lb in enumerate(scen.labels)]  # fmt: skip
+        out.append(pt)
+    return out

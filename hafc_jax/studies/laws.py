@@ -2,7 +2,7 @@
 for the same scenario set under the same requirement, and the single-case design against the
 robust one.
 
-Every case is ``sweeps/tune_robust_direct.toml``'s problem with its own laws and parameters:
+Every case is ``sweeps/tune/robust_direct.toml``'s problem with its own laws and parameters:
 the per-axis rates of the law (``gamma_p, gamma_q, gamma_r``, or the indirect law's ``lam_*``)
 and its modification (``mu``, ``sigma``, ``nu``, RLS ``r``), over damage cases 0, 1, 3, 4 at 80,
 100 and 130 kt; the objective the softmax (T = 0.1) of the scenarios' objectives J_s (ISE over

@@ -247,7 +247,7 @@ def _check(spec: TuneSpec) -> TuneSpec:
     return spec
 
 
-def parse_tune_spec(text: str, base_dir: Path | None = None) -> TuneSpec:
+def parse_tune_spec(text: str, base_dir: Path | tuple[Path, ...] | None = None) -> TuneSpec:
     try:
         raw = loads_toml(text)
     except tomllib.TOMLDecodeError as exc:
@@ -257,9 +257,10 @@ def parse_tune_spec(text: str, base_dir: Path | None = None) -> TuneSpec:
     if "source_toml" in raw:  # TuneSpec's own record of the text, not a key of the file
         raise TuneSpecError("unknown key 'source_toml'")
     base = raw.get("base")
-    if isinstance(base, str) and base_dir is not None and not Path(base).is_absolute():
-        cand = base_dir / base
-        if not Path(base).exists() and cand.exists():
+    dirs = [base_dir] if isinstance(base_dir, Path) else list(base_dir or ())
+    if isinstance(base, str) and not Path(base).is_absolute() and not Path(base).exists():
+        cand = next((d / base for d in dirs if (d / base).exists()), None)
+        if cand is not None:
             raw["base"] = str(cand)
     if "scenarios" in raw:  # one design for every scenario (tuning/scenarios.py)
         tuned = raw.get("tune", {}).get("parameters", {}) if isinstance(raw["tune"], dict) else {}
@@ -305,4 +306,7 @@ def _keys_at(model: type[BaseModel], path) -> list[str]:
 
 def load_tune_spec(path: str | Path) -> TuneSpec:
     path = Path(path)
-    return parse_tune_spec(read_text(path, "tune spec", TuneSpecError), base_dir=path.parent.parent)
+    # a relative base: from the working directory, else from the folders above the spec's
+    # (a spec in sweeps/tune/ names configs/ of the repository)
+    above = tuple(path.parents)[1:]
+    return parse_tune_spec(read_text(path, "tune spec", TuneSpecError), base_dir=above)

@@ -243,8 +243,8 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
     per_scenario = {}  # the last evaluation's per-scenario values, for the history
 
     def evaluate(x):
-        rows = np.repeat(x, n_s, axis=0) if scen else x
-        vals, jac, metrics = fn(jnp.asarray(rows), run, tables, vectors, cn)
+        batch = np.repeat(x, n_s, axis=0) if scen else x  # starts x scenarios, point-major
+        vals, jac, metrics = fn(jnp.asarray(batch), run, tables, vectors, cn)
         vals, jac = np.asarray(vals), np.asarray(jac)
         status = np.asarray(metrics.status)
         if scen:
