@@ -22,11 +22,12 @@ not in the table. ``hafc study laws`` writes ``DIR/robust_laws.{json,md}``.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
+
+from ._files import write_study
 
 TEMPLATE = """
 name = "robust_{case}"
@@ -183,9 +184,4 @@ def markdown(study: dict) -> str:
 
 
 def write(study: dict, out_dir: str | Path) -> list[Path]:
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    js, md = out / "robust_laws.json", out / "robust_laws.md"
-    js.write_text(json.dumps(study, indent=1, default=float) + "\n")
-    md.write_text(markdown(study))
-    return [js, md]
+    return write_study(study, out_dir, "robust_laws", markdown)

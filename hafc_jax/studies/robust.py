@@ -21,7 +21,6 @@ scenarios is issue 19's item 2 for grad/tune, not done yet.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +28,7 @@ import numpy as np
 from ..io import Results
 from ..io.analysis_store import read_analysis
 from ..sweep import robust
+from ._files import write_study
 
 NOMINAL = {"damage_case": 4.0, "eas_kt": 100.0}
 PITCH = 1
@@ -137,9 +137,4 @@ def markdown(study: dict) -> str:
 
 
 def write(study: dict, out_dir: str | Path) -> list[Path]:
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    js, md = out / "robust_direct.json", out / "robust_direct.md"
-    js.write_text(json.dumps(study, indent=1) + "\n")
-    md.write_text(markdown(study))
-    return [js, md]
+    return write_study(study, out_dir, "robust_direct", markdown)
