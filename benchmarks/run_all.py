@@ -29,6 +29,7 @@ SCRIPTS = (
     ("gradient_cost", "gradient cost over forward cost, memory per point"),
     ("tuning_study", "hafc tune vs a brute-force grid"),
     ("robust_tuning", "robust hafc tune vs random search and Optuna at equal wall-clock"),
+    ("tune_vs_grid", "hafc tune vs the 32 x 32 grid sweep + analyze, warm commands"),
     ("cluster_scaling", "Dask sweep scaling"),
     ("cluster_faults", "10^5 combinations on local:2, two worker kills: RSS, bitwise equality"),
     ("report_load", "hafc report: page size and load time in headless Chromium"),
@@ -37,7 +38,8 @@ NO_QUICK = ("gradient_cost",)
 # scripts that write results: in quick mode their --out goes to a temporary folder, so that a
 # smoke run never overwrites the committed results (float32 writes none then)
 WRITES = ("gtm_throughput", "device_scaling", "margins_speed", "sweep_throughput", "tuning_study",
-          "robust_tuning", "cluster_scaling", "cluster_faults", "report_load")  # fmt: skip
+          "robust_tuning", "tune_vs_grid", "cluster_scaling", "cluster_faults",
+          "report_load")  # fmt: skip
 
 
 def main(argv=None) -> int:

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from .. import control
+from ..cache.programs import DiskProgram
 from ..control._direct import fixed_order_sum, safe_norm
 from ..plant.gtm import GTMPlant
 from ..plant.linear import LinearPlant
@@ -214,13 +215,13 @@ def _structure_of(config_or_structure) -> Structure:
 
 @functools.lru_cache(maxsize=64)
 def _compiled(s: Structure):
-    return jax.jit(functools.partial(_run_condition, s, plant_of(s)))
+    return DiskProgram(functools.partial(_run_condition, s, plant_of(s)), "closed_loop.run", s)
 
 
 @functools.lru_cache(maxsize=64)
 def _compiled_batch(s: Structure):
     fn = functools.partial(_run_condition, s, plant_of(s))
-    return jax.jit(jax.vmap(fn, in_axes=(None, None, 0, 0)))
+    return DiskProgram(jax.vmap(fn, in_axes=(None, None, 0, 0)), "closed_loop.batch", s)
 
 
 @functools.lru_cache(maxsize=64)

@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import parameters as pnames
+from ..cache.programs import DiskProgram
 from ..closed_loop import (
     ConfigError,
     SimConfig,
@@ -130,13 +131,15 @@ def gradient_function(
         j, (vals, metrics) = jac(f, has_aux=True)(x, run, tables, vectors, cn)
         return vals, j, metrics
 
+    key = (s, names, coords, quantities, objective, mode)
     if not batched:
-        return jax.jit(one)
+        return DiskProgram(one, "tuning.gradient", key)
 
     def rows(tables, vectors, x, run, cn):  # run_chunked's order: shared, then batched
         return one(x, run, tables, vectors, cn)
 
-    return ChunkedGradient(jax.jit(jax.vmap(rows, in_axes=(None, None, 0, 0, 0))))
+    batch = jax.vmap(rows, in_axes=(None, None, 0, 0, 0))
+    return ChunkedGradient(DiskProgram(batch, "tuning.gradient_batch", key))
 
 
 # The batched gradient's one chunk size. Unlike the forward run's chunks (closed_loop._devices:
