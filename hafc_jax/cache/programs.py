@@ -141,7 +141,7 @@ class DiskProgram:
         if call is not None:
             STATS["loaded"] += 1
             return call
-        stored = self._export(tree, leaves, sig[2])
+        stored = self._export(tree, leaves)
         if stored is None:  # not exportable: the plain jit, traced as ever
             STATS["traced"] += 1
             return self.jitted
@@ -149,7 +149,7 @@ class DiskProgram:
         STATS["exported"] += 1
         return _Stored(*stored)  # this process runs the stored program too: one path
 
-    def _export(self, tree, leaves, backend):
+    def _export(self, tree, leaves):
         import jax
 
         out_tree = []
@@ -162,7 +162,8 @@ class DiskProgram:
 
         specs = [jax.ShapeDtypeStruct(s, d, weak_type=w) for s, d, w in _signature(leaves)]
         try:
-            exported = jax.export.export(jax.jit(flat), platforms=(backend,))(*specs)
+            # for the default backend's platform ("cuda", not jax.default_backend()'s "gpu")
+            exported = jax.export.export(jax.jit(flat))(*specs)
             blob = exported.serialize()
         except Exception:  # noqa: BLE001 - a program export refuses runs traced, as before
             return None
