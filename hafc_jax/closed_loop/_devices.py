@@ -31,6 +31,7 @@ point asks for one host device per available core (``hafc_jax.host_devices``, th
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
@@ -87,6 +88,10 @@ def run_chunked(
     sizes allowed (default ``chunk_sizes()``); a program whose rows depend on its row count
     (the batched gradient's) passes one."""
     devices = tuple(devices) or batch_devices()
+    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(batched))
+    host = not traced and all(d.platform == "cpu" for d in devices)
+    if host:  # slices and padding in NumPy: no small XLA compilation per shape (same values)
+        batched = jax.tree_util.tree_map(_to_host, batched)
     n = leading_size(batched)
     k = chunk_rows(n, len(devices), sizes)
     n_chunks = max(1, -(-n // k))
@@ -101,13 +106,15 @@ def run_chunked(
             res.append(program(*placed, *jax.device_put(rows, used[j])))
         return res
 
-    traced = any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(batched))
     if len(used) == 1 or traced:  # a trace is this thread's: no other thread may use it
         per_device = [device_work(j) for j in range(len(used))]
     else:  # one thread a device: XLA's CPU runtime runs a loop program inline (synchronously)
         with ThreadPoolExecutor(len(used)) as pool:
             per_device = list(pool.map(device_work, range(len(used))))
     outs = [per_device[i % len(used)][i // len(used)] for i in range(n_chunks)]
+    if host and (len(outs) > 1 or n_chunks * k != n):
+        join = functools.partial(_join_on_host, n=n, device=used[0])
+        return jax.tree_util.tree_map(join, *outs)
     if len(outs) == 1:
         out = outs[0]
     else:
@@ -119,6 +126,23 @@ def run_chunked(
     if n_chunks * k == n:
         return out
     return jax.tree_util.tree_map(lambda x: x[:n], out)
+
+
+def _to_host(x):
+    """A concrete, strongly typed JAX array as NumPy (values and dtype unchanged); others as
+    they are (a weakly typed leaf keeps its weak type, which a program's trace depends on)."""
+    if isinstance(x, jax.Array) and not x.weak_type:
+        return np.asarray(x)
+    return x
+
+
+def _join_on_host(*chunks, n: int, device):
+    """The chunks' rows concatenated and the padding dropped in NumPy, back on ``device``."""
+    if any(getattr(c, "weak_type", False) for c in chunks):
+        import jax.numpy as jnp
+
+        return jnp.concatenate([jax.device_put(c, device) for c in chunks])[:n]
+    return jax.device_put(np.concatenate([np.asarray(c) for c in chunks])[:n], device)
 
 
 def padded_size(n: int, multiple: int) -> int:
