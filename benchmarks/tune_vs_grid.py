@@ -14,7 +14,7 @@ The answers are compared on the tuner's own objective and constraint, evaluated 
 grid's best feasible point against the tuner's answer (both by the analysis), and both answers
 run at 0.05 s to see which holds in simulation.
 
-``python benchmarks/tune_vs_grid.py [--repeats 3] [--out benchmarks/results]``; ``--quick``: a
+``python benchmarks/tune_vs_grid.py [--repeats 3] [--out FILE.json]``; ``--quick``: a
 smoke run (the linear plant, an 8 x 8 grid, one repeat).
 """
 
@@ -135,14 +135,20 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smoke run (linear plant, 8 x 8)")
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="the JSON file (default benchmarks/results/tune_vs_grid_vm.json)",
+    )
     a = ap.parse_args(argv)
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="hafc_race_") as d:
         res = run(a.quick, 1 if a.quick else a.repeats, Path(d))
     res["load_average_at_start"] = load
-    a.out.mkdir(parents=True, exist_ok=True)
-    path = a.out / ("tune_vs_grid_quick.json" if a.quick else "tune_vs_grid_vm.json")
+    name = "tune_vs_grid_quick.json" if a.quick else "tune_vs_grid_vm.json"
+    path = a.out or ROOT / "benchmarks" / "results" / name
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(res, indent=2, default=float) + "\n")
     print(json.dumps({k: res[k] for k in ("warm_median_s", "grid_total_s",
                       "tune_over_grid_wall_clock", "tune_over_grid_objective",
