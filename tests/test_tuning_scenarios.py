@@ -139,10 +139,10 @@ def test_robust_gradient_against_central_differences_of_forward_runs(tmp_path):
     from hafc_jax.closed_loop import structure
     from hafc_jax.tuning.gradient import gradient_function
     from hafc_jax.tuning.tuner import (
-        _reduce_scenarios,
         _run_batch,
         config_of,
         grid_values,
+        reduce_scenarios,
         scenarios_of,
     )
 
@@ -153,7 +153,7 @@ def test_robust_gradient_against_central_differences_of_forward_runs(tmp_path):
                            spec.objective(), "auto", True)  # fmt: skip
     run, tables, vectors, cn = _run_batch(spec, cfg, scen.size, scen.overrides(1))
     vals, jac, met = fn(jnp.asarray(np.repeat(x0, scen.size, 0)), run, tables, vectors, cn)
-    worst, dJ, *_ = _reduce_scenarios(spec, scen, np.asarray(vals), np.asarray(jac),
+    worst, dJ, *_ = reduce_scenarios(spec, scen, np.asarray(vals), np.asarray(jac),
                                       np.asarray(met.status))  # fmt: skip
     h = 2e-3
     steps = np.array([-2, -1, 1, 2]) * h

@@ -119,17 +119,14 @@ def _robust_points(spec, scen, p, v, j, status, entry) -> list[dict]:
     docstring), and every scenario's own under ``scenarios``."""
     import numpy as np
 
-    from ..sweep.robust import larger_is_better
-    from ..tuning.tuner import _reduce_scenarios
+    from ..tuning.scenarios import worst_scenarios
+    from ..tuning.tuner import reduce_scenarios
 
-    worst, dJ, st, vs, ss, js = _reduce_scenarios(spec, scen, v, j, status)
+    worst, dJ, st, vs, ss, js = reduce_scenarios(spec, scen, v, j, status)
+    at = worst_scenarios(spec.quantities(), vs)  # (N, k): each quantity's worst scenario
     out = []
     for k in range(len(p)):
-        jac = np.empty(js.shape[2:])
-        jac[0] = dJ[k]
-        for i, q in enumerate(spec.quantities()[1:], start=1):
-            s = int(np.argmin(vs[k, :, i]) if larger_is_better(q) else np.argmax(vs[k, :, i]))
-            jac[i] = js[k, s, i]
+        jac = np.stack([dJ[k]] + [js[k, at[k, i], i] for i in range(1, js.shape[2])])
         pt = entry(p[k], st[k], worst[k], jac)
         pt["scenarios"] = [{"scenario": lb, **entry(p[k], ss[k, s], vs[k, s], js[k, s])}
                            for s, lb in enumerate(scen.labels)]  # fmt: skip

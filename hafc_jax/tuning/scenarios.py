@@ -117,12 +117,19 @@ def reduction_weights(J, weights, how: str, temperature: float = 0.1, level: flo
     raise ValueError(f"reduce must be one of {REDUCTIONS}, got {how!r}")
 
 
+def worst_scenarios(names: tuple[str, ...], values) -> np.ndarray:
+    """``(N, k)`` scenario indices from ``(N, S, k)``: per quantity the worst scenario (the
+    least of a quantity where larger is better, else the greatest)."""
+    v = np.asarray(values)
+    cols = [v[:, :, i].argmin(-1) if larger_is_better(q) else v[:, :, i].argmax(-1)
+            for i, q in enumerate(names)]  # fmt: skip
+    return np.stack(cols, -1)
+
+
 def worst_quantities(names: tuple[str, ...], values) -> np.ndarray:
     """``(N, k)`` from ``(N, S, k)``: per quantity the worst over the scenarios."""
     v = np.asarray(values)
-    cols = [v[:, :, i].min(-1) if larger_is_better(q) else v[:, :, i].max(-1)
-            for i, q in enumerate(names)]  # fmt: skip
-    return np.stack(cols, -1)
+    return np.take_along_axis(v, worst_scenarios(names, v)[:, None, :], 1)[:, 0, :]
 
 
 def constraint_columns(g, dg=None):

@@ -163,7 +163,7 @@ def scenarios_of(spec: TuneSpec, cfg=None) -> robust.Scenarios | None:
         raise ConfigError(f"[scenarios]: {exc}") from None
 
 
-def _reduce_scenarios(spec: TuneSpec, scen, vals, jac, status):
+def reduce_scenarios(spec: TuneSpec, scen, vals, jac, status):
     """Per start from per row (starts x scenarios, point-major): the reduced objective in column
     0 and the worst of every other quantity (``tuning/scenarios.py``), the objective's
     Jacobian, the worst status, and the per-scenario values ``(N, S, k)``, statuses ``(N, S)``
@@ -248,7 +248,7 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         vals, jac = np.asarray(vals), np.asarray(jac)
         status = np.asarray(metrics.status)
         if scen:
-            vals, dJ, status, vs, ss, js = _reduce_scenarios(spec, scen, vals, jac, status)
+            vals, dJ, status, vs, ss, js = reduce_scenarios(spec, scen, vals, jac, status)
             per_scenario.update(scenario_quantities=vs, scenario_status=ss)
         else:
             vs, js, dJ = vals, jac, jac[:, 0, :]
