@@ -70,12 +70,18 @@ def reduced_derivative(
     xdot = state_derivative(
         gtm, state, Controls(surfaces, reference.controls.throttle_pct), damage_case, damage_on
     )
+    return jnp.concatenate([air_rates(V, uvw, xdot.uvw), xdot.pqr, xdot.euler[:2]])
+
+
+def air_rates(V: Array, uvw: Array, uvw_dot: Array) -> Array:
+    """d/dt [V, alpha, beta] from the airspeed V = |uvw|, the body velocity and its derivative
+    (exact)."""
     u, v, w = uvw
-    ud, vd, wd = xdot.uvw
+    ud, vd, wd = uvw_dot
     V_dot = (u * ud + v * vd + w * wd) / V
     alpha_dot = (u * wd - w * ud) / (u * u + w * w)
     beta_dot = (V * vd - v * V_dot) / (V * jnp.sqrt(u * u + w * w))
-    return jnp.concatenate([jnp.stack([V_dot, alpha_dot, beta_dot]), xdot.pqr, xdot.euler[:2]])
+    return jnp.stack([V_dot, alpha_dot, beta_dot])
 
 
 def trim_vector(tr: Trim) -> Array:
