@@ -5,9 +5,12 @@
   (``closed_loop._loop.vector_field``) at the trim, on the damaged GTM;
 - python-control's ``feedback`` of the plant and controller as exported state-space systems;
 - python-control's ``stability_margins`` (loop at a time: the other channels closed by
-  state-space algebra, not by ``1/S_ii - 1``) and ``disk_margins`` (slycot's AB13MD for the
-  simultaneous margin), on 112 configurations: damage cases 0-6 x 16 random gains, couplings and
-  actuator lags;
+  state-space algebra, not by ``1/S_ii - 1``) and ``disk_margins`` (loop at a time), on 112
+  configurations: damage cases 0-6 x 16 random gains, couplings and actuator lags;
+- the simultaneous disk margin's mu (a D-scaled upper bound) against the lower bound
+  ``max_U rho(U M)`` over diagonal unitary U, which equals mu for complex scalar blocks
+  (python-control needs slycot for MIMO disk margins; with slycot installed its own
+  ``stability_margins`` changes, so the reference is made here instead);
 - the common delay margin against Pade-delayed closed loops from python-control just inside
   and outside it.
 """
@@ -193,11 +196,14 @@ def _reference(sys):
     is not 1), and phase crossovers near w = 0 with a 0/0 gain, or none where L(0) is finite
     and negative. So crossovers below W_LOW are dropped, and the one at w = 0 (python-control's
     rule: L(0) finite and on the negative real axis) is read from its frequency response at
-    1e-7 rad/s where that is finite (|L| < 1e8) and real (|Im| <= 1e-3 |Re|)."""
+    1e-7 rad/s where that is finite (|L| < 1e8) and real (|Im| <= 1e-3 |Re|). A channel
+    without gain (a surface a damage case removes) comes back from its transfer-function round
+    trip with ~1e-14 terms and phase crossovers at GM ~ 1e13: those above 1e9 (``L_ZERO``, the
+    rule of the code under test too) are no crossover."""
     gms, pms, _, wpcs, wgcs, _ = (np.atleast_1d(x).astype(float)
                                   for x in ct.stability_margins(sys, returnall=True))  # fmt: skip
     low = wpcs < W_LOW
-    gms = gms[~low]
+    gms = gms[~low & (gms < 1 / mm.L_ZERO)]  # |L| < 1e-9 there: rounding of a zero gain
     l0 = complex(sys(1e-7j))  # L(0), where it is finite and on the negative real axis
     if abs(l0) < 1e8 and l0.real < 0 and abs(l0.imag) <= 1e-3 * abs(l0.real):
         gms = np.append(gms, 1.0 / abs(l0.real))
@@ -231,22 +237,84 @@ def test_loop_at_a_time_margins_match_python_control(batches, where):
     assert n_checked >= 300
 
 
-def test_disk_margins_match_python_control(batches):
+def test_loop_at_a_time_disk_margins_match_python_control(batches):
     w = np.logspace(-2, 2.5, 181)
     n = 0
     for sel, stacked in batches.values():
-        L = al.loop_response(stacked, w)
-        one, sim = mm.disk_margins(L, w)
+        one, _ = mm.disk_margins(al.loop_response(stacked, w), w, simultaneous=False)
         for row in range(len(sel)):
-            A, B, C, D = _ss_loop(stacked, row)
-            dm, dgm, dpm = ct.disk_margins(ct.ss(A, B, C, D), w)
-            assert abs(sim.alpha[row] - dm) <= 1e-6 * dm, (row, sim.alpha[row], dm)
-            assert _rel(sim.gain_margin_db[row], dgm) < 1e-6, row
-            assert _rel(sim.phase_margin_deg[row], dpm) < 1e-6, row
+            A, B, C, _ = _ss_loop(stacked, row)
             for i in range(3):
-                dmi, _, _ = ct.disk_margins(_channel_ss(A, B, C, i), w)
+                dmi, dgm, dpm = ct.disk_margins(_channel_ss(A, B, C, i), w)
                 assert abs(one.alpha[row, i] - dmi) <= 1e-6 * dmi, (row, i)
+                if dmi > 2 - 1e-9:  # a channel without gain: S = 1, alpha = 2, where the disk
+                    # gain margin (1 + a/2)/(1 - a/2) is singular: rounding decides inf or not
+                    assert one.gain_margin_db[row, i] > 200 and dgm > 200, (row, i)
+                    continue
+                assert _rel(one.gain_margin_db[row, i], dgm) < 1e-6, (row, i)
+                assert _rel(one.phase_margin_deg[row, i], dpm) < 1e-6, (row, i)
             n += 1
+    assert n == len(CONFIGS) >= 100
+
+
+def _rho(M, th):
+    """Spectral radius of ``diag(e^{j t1}, e^{j t2}, 1) M``: M (n, 3, 3), th (n, k, 2) -> (n, k)."""
+    u = np.exp(1j * np.concatenate([th, np.zeros((*th.shape[:-1], 1))], -1))
+    return np.max(np.abs(np.linalg.eigvals(u[..., :, None] * M[:, None])), -1)
+
+
+def _rho_grid(M, n_phase, top=1):
+    """``max`` of ``_rho`` over an n_phase x n_phase grid of the phases, and the ``top`` best
+    grid points (n, top, 2)."""
+    ph = np.linspace(-np.pi, np.pi, n_phase + 1)[:-1]
+    t = np.stack(np.meshgrid(ph, ph, indexing="ij"), -1).reshape(-1, 2)
+    vals = np.concatenate([_rho(M[i : i + 64], np.broadcast_to(t, (len(M[i : i + 64]), *t.shape)))
+                           for i in range(0, len(M), 64)])  # fmt: skip
+    k = np.argsort(-vals, -1)[:, :top]
+    return np.max(vals, -1), t[k]
+
+
+def _rho_max(M, n_phase=64, top=4, steps=60):
+    """``max_U rho(U M)`` over the diagonal unitary U (the last phase 0): an n_phase x n_phase
+    grid of the two phases, then a pattern search (8 directions, the step halved when none
+    improves) from each of its ``top`` best points. For independent complex scalar
+    perturbations ``mu(M) = max_U rho(U M)`` (Doyle 1982): a lower bound of mu at any U, equal
+    to it at the global maximum, and independent of the D-scaled upper bound under test."""
+    _, t = _rho_grid(M, n_phase, top)  # (n, top, 2)
+    best = _rho(M, t)
+    step = np.full(best.shape, 2 * np.pi / n_phase)
+    dirs = np.array([(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, -1), (1, -1), (-1, 1)], float)
+    for _ in range(steps):
+        cand = t[:, :, None, :] + step[..., None, None] * dirs  # (n, top, 8, 2)
+        v = _rho(M, cand.reshape(len(M), -1, 2)).reshape(cand.shape[:-1])
+        k = np.argmax(v, -1)
+        vk = np.take_along_axis(v, k[..., None], -1)[..., 0]
+        better = vk > best
+        ck = np.take_along_axis(cand, k[..., None, None], -2)[..., 0, :]
+        t = np.where(better[..., None], ck, t)
+        best = np.where(better, vk, best)
+        step = np.where(better, step, step / 2)
+    return np.max(best, -1)
+
+
+def test_simultaneous_disk_margin_against_an_independent_mu_lower_bound(batches):
+    """alpha = 1/max_w mu(S - I/2): the D-scaled upper bound under test against the lower bound
+    max_U rho(U M): a coarse one at every grid frequency (never above the upper bound, 1e-9) and
+    a searched one at the peak (equal to it, 1e-6: the bound is tight, the margin mu's)."""
+    w = np.logspace(-2, 2.5, 91)
+    n = 0
+    for sel, stacked in batches.values():
+        L = al.loop_response(stacked, w)
+        _, sim = mm.disk_margins(L, w)
+        M = mm.sensitivity(L) - 0.5 * np.eye(3)
+        lower, _ = _rho_grid(M.reshape(-1, 3, 3), 12)
+        upper = mm.mu_upper(M)
+        assert np.all(lower <= upper.ravel() * (1 + 1e-9)), np.max(lower / upper.ravel())
+        k = np.argmax(upper, -1)  # the peak: there the two bounds meet
+        peak = _rho_max(M[np.arange(len(sel)), k])
+        assert np.all(peak <= upper[np.arange(len(sel)), k] * (1 + 1e-9))
+        np.testing.assert_allclose(1.0 / sim.alpha, peak, rtol=1e-6)
+        n += len(sel)
     assert n == len(CONFIGS) >= 100
 
 

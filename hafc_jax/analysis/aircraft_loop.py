@@ -181,7 +181,13 @@ def loop_response(parts: LoopParts, w, where: str = "inputs") -> np.ndarray:
     (..., nw) per row."""
     if where not in WHERE:
         raise ValueError(f"unknown loop break {where!r}; expected one of {WHERE}")
-    P, K = part_responses(parts, w)
+    return loop_of(*part_responses(parts, w), where)
+
+
+def loop_of(P, K, where: str = "inputs") -> np.ndarray:
+    """``L`` broken at ``where`` from the parts' frequency responses (``part_responses``)."""
+    if where not in WHERE:
+        raise ValueError(f"unknown loop break {where!r}; expected one of {WHERE}")
     if where == "inputs":
         return -(K @ P)
     Pw, Px = P[..., 0:3, :], P[..., 3:6, :]

@@ -87,19 +87,35 @@ def _brackets(f, valid):
 
 
 def _refine(fun, rows, lo, hi, f_lo, f_hi):
-    """Regula falsi with the retained end's value halved (Illinois) on ``fun(rows, t) = 0``,
-    ``t = log w`` inside ``[lo, hi]``; falls back to bisection where the secant leaves it."""
+    """The root of ``fun(rows, t, brackets) = 0`` (``t = log w``; ``brackets`` the indices of the
+    brackets evaluated) in each bracket ``[lo, hi]``, by the
+    Illinois method (regula falsi, the end kept twice in a row has its value halved: superlinear
+    convergence); brackets stop once they are 1e-15 wide or hit the root exactly."""
+    lo, hi, f_lo, f_hi = (np.array(x, np.float64) for x in (lo, hi, f_lo, f_hi))
+    kept = np.zeros(lo.shape, np.int8)  # +1: lo kept last time, -1: hi kept
+    live = np.arange(lo.size)
     for _ in range(_REFINE_STEPS):
-        if lo.size == 0 or np.all(hi - lo <= 1e-15 * np.maximum(1.0, np.abs(hi))):
+        live = live[(hi[live] - lo[live] > 1e-15 * np.maximum(1.0, np.abs(hi[live])))
+                    & (f_lo[live] != 0) & (f_hi[live] != 0)]  # fmt: skip
+        if live.size == 0:
             break
-        with np.errstate(divide="ignore", invalid="ignore"):  # f_lo = f_hi: bisect
-            t = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
-        t = np.where(np.isfinite(t) & (t > lo) & (t < hi), t, 0.5 * (lo + hi))
-        ft = fun(rows, t)
-        same = np.sign(ft) == np.sign(f_lo)
-        lo, hi = np.where(same, t, lo), np.where(same, hi, t)
-        f_lo, f_hi = np.where(same, ft, 0.5 * f_lo), np.where(same, 0.5 * f_hi, ft)
-    return 0.5 * (lo + hi)
+        a, b, fa, fb = lo[live], hi[live], f_lo[live], f_hi[live]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (a * fb - b * fa) / (fb - fa)
+        t = np.where(np.isfinite(t) & (t > a) & (t < b), t, 0.5 * (a + b))
+        ft = fun(rows[live], t, live)
+        same = np.sign(ft) == np.sign(fa)  # the root is in [t, b]: lo moves, hi is kept
+        k = kept[live]
+        halve_hi = same & (k == -1)
+        halve_lo = ~same & (k == 1)
+        lo[live] = np.where(same, t, a)
+        f_lo[live] = np.where(same, ft, np.where(halve_lo, 0.5 * fa, fa))
+        hi[live] = np.where(same, b, t)
+        f_hi[live] = np.where(same, np.where(halve_hi, 0.5 * fb, fb), ft)
+        kept[live] = np.where(same, -1, 1)
+    exact_lo = f_lo == 0
+    exact_hi = f_hi == 0
+    return np.where(exact_lo, lo, np.where(exact_hi, hi, 0.5 * (lo + hi)))
 
 
 def _channel(response, i):
@@ -111,17 +127,20 @@ def _channel(response, i):
 
 
 def _log_modulus(at):
-    return lambda rows, t: np.log(np.abs(at(rows, t)))
+    return lambda rows, t, _: np.log(np.abs(at(rows, t)))
 
 
 def _imag(at):
-    return lambda rows, t: at(rows, t).imag
+    return lambda rows, t, _: at(rows, t).imag
 
 
-def loop_at_a_time(response, n_rows: int, m: int, w=W_GRID) -> LoopMargins:
-    """Classical margins of each channel's loop (module docstring), (n_rows, m) each."""
+def loop_at_a_time(response, n_rows: int, m: int, w=W_GRID, L=None) -> LoopMargins:
+    """Classical margins of each channel's loop (module docstring), (n_rows, m) each; ``L``:
+    the response on the grid ``w`` where the caller has it."""
     rows_all = np.arange(n_rows)
-    Lg = channel_loops(response(rows_all, np.broadcast_to(w, (n_rows, w.size))))
+    if L is None:
+        L = response(rows_all, np.broadcast_to(w, (n_rows, w.size)))
+    Lg = channel_loops(L)
     lw = np.log(w)
     out = {k: np.full((n_rows, m), np.nan) for k in LoopMargins._fields}
     for i in range(m):
@@ -139,6 +158,8 @@ def loop_at_a_time(response, n_rows: int, m: int, w=W_GRID) -> LoopMargins:
         # phase crossovers: Im L_i = 0 with Re L_i < 0
         im = li.imag
         rp, jp = _brackets(im, finite)
+        neg = (li.real[rp, jp] < 0) | (li.real[rp, jp + 1] < 0)  # others cannot be a crossover
+        rp, jp = rp[neg], jp[neg]
         wpc = np.exp(_refine(_imag(at), rp, lw[jp], lw[jp + 1], im[rp, jp], im[rp, jp + 1]))
         Lp = at(rp, np.log(wpc))
         keep = (Lp.real < 0) & (np.abs(Lp) > L_ZERO)  # |L| <= L_ZERO: a channel without gain
@@ -213,7 +234,8 @@ def mu_upper(M, rtol=MU_RTOL, max_iter=2000):
         Pg = np.einsum("kij,kj->ki", Pi, g)
         gPg = np.einsum("ki,ki->k", g, Pg)
         gap = np.sqrt(np.maximum(gPg, 0.0))
-        done = ~outside & (gap <= rtol * best[idx])
+        # converged; or the ellipsoid collapsed to rounding (then its centre is the answer)
+        done = (~outside & (gap <= rtol * best[idx])) | ~(gPg > 1e-300)
         active[idx[done]] = False
         keep = ~done
         idx, Pg, gPg, Pi = idx[keep], Pg[keep], gPg[keep], Pi[keep]
@@ -240,9 +262,10 @@ def _osborne(M, sweeps=6):
             row = np.sum(A[:, i, :] * d[:, i, None] / d, -1) - A[:, i, i]
             col = np.sum(A[:, :, i] * d / d[:, i, None], -1) - A[:, i, i]
             ok = (row > 1e-250) & (col > 1e-250)
-            x[:, i] += np.where(ok, 0.5 * (np.log(col + 1e-300) - np.log(row + 1e-300)), 0.0)
+            step = np.where(ok, 0.5 * (np.log(col + 1e-300) - np.log(row + 1e-300)), 0.0)
+            x[:, i] = np.clip(x[:, i] + step, -X_MAX / 2, X_MAX / 2)
     x = x - x[:, -1:]
-    return np.clip(x[:, :-1], -30.0, 30.0)
+    return np.clip(x[:, :-1], -X_MAX, X_MAX)
 
 
 def disk_from_alpha(alpha, skew=0.0):
@@ -324,10 +347,12 @@ def _track(lam):
     return out
 
 
-def common_delay_margin(response, n_rows: int, w=W_GRID):
-    """``(delay_margin_s, freq)`` (n_rows,) of one delay on every channel (module docstring)."""
+def common_delay_margin(response, n_rows: int, w=W_GRID, L=None):
+    """``(delay_margin_s, freq)`` (n_rows,) of one delay on every channel (module docstring);
+    ``L``: the response on the grid ``w`` where the caller has it."""
     rows_all = np.arange(n_rows)
-    L = response(rows_all, np.broadcast_to(w, (n_rows, w.size)))
+    if L is None:
+        L = response(rows_all, np.broadcast_to(w, (n_rows, w.size)))
     lam = _track(np.linalg.eigvals(L))
     lw = np.log(w)
     best = np.full(n_rows, np.inf)
@@ -348,14 +373,14 @@ def common_delay_margin(response, n_rows: int, w=W_GRID):
 
 
 def _locus(response, start):
-    """``log|lambda(jw)|`` of the eigen-locus that starts at ``start`` (n,) at the bracket's
-    left end: at each evaluation the eigenvalue nearest the last one taken (kept per row)."""
-    last = {"ev": start.copy()}
+    """``log|lambda(jw)|`` of the eigen-locus that starts at ``start`` (one per bracket, its
+    left end's eigenvalue): at each evaluation the eigenvalue nearest the last one taken."""
+    last = start.copy()
 
-    def f(rows, t):
+    def f(rows, t, brackets):
         ev = np.linalg.eigvals(response(rows, np.exp(t)[:, None]))[:, 0]
-        pick = ev[np.arange(rows.size), np.argmin(np.abs(ev - last["ev"][:, None]), -1)]
-        last["ev"] = pick
+        pick = ev[np.arange(rows.size), np.argmin(np.abs(ev - last[brackets, None]), -1)]
+        last[brackets] = pick
         return np.log(np.abs(pick))
 
     return f

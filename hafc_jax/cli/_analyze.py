@@ -202,6 +202,8 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
                     continue
                 gains[stem] = np.stack(cols, axis=-1)
             status = res.metric("status")[rows] if "status" in res.metric_names else None
+            run_columns = _run_columns(res, rows)
+            config_json = res.attr("config_json")
     except ResultsFileError as exc:
         raise UserError(str(exc)) from None
     _check_can_write(path)  # before the analysis runs, not after
@@ -210,6 +212,8 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
     ki = gains.get("ki", np.asarray(cfg["ki"])[None, :])
     result = analyze(kp, ki, law=law, **learn, **pe)
     out = flatten_analysis(result)
+    aircraft, aircraft_note = aircraft_fields(config_json, run_columns, result.coupling)
+    out.update(aircraft)
     attrs = {
         "law": law_label(law),
         "gamma_mode": gamma_mode,
@@ -220,15 +224,78 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
     }
     if status is not None and np.any(status != 0):
         attrs["note"] = "PE levels of failed runs (status != 0) are from their frozen states"
+    if aircraft_note:
+        attrs["aircraft_note"] = aircraft_note
+    texts = {**field_attrs(field_origins(result)), **aircraft_attrs(aircraft)}
     try:
-        write_analysis(path, rows, out, field_attrs(field_origins(result)), attrs)
+        write_analysis(path, rows, out, texts, attrs)
     except ResultsFileError as exc:
         raise UserError(str(exc)) from None
     return {
         "law": law_label(law),
         "n": int(rows.size),
         **stability_counts(out["eig_real"], out["eig_imag"]),
+        "aircraft": aircraft,
+        "aircraft_note": aircraft_note,
     }
+
+
+def _run_columns(res, rows) -> dict:
+    """Every run parameter the file stores, at ``rows`` (the sweep writes them all)."""
+    from hafc_jax.closed_loop import RunParams
+    from hafc_jax.io import ResultsFileError
+
+    out = {}
+    for k in RunParams._fields:
+        try:
+            out[k] = res.param(k)[rows]
+        except (KeyError, ResultsFileError):
+            continue
+    return out
+
+
+def aircraft_fields(config_json, columns: dict, coupling) -> tuple[dict, str]:
+    """The linearised closed loop's margins (``analysis.aircraft_margins``) of every analysed
+    run, as ``aircraft_*`` fields; ``({}, why)`` where they cannot be made (a file without every
+    run parameter, a condition that does not trim)."""
+    import numpy as np
+
+    from hafc_jax.analysis import aircraft_margins
+    from hafc_jax.closed_loop import (
+        ConfigError,
+        RunParams,
+        default_params,
+        loop_parts_of_runs,
+        make_config,
+    )
+
+    try:
+        config = make_config(json.loads(config_json))
+    except (ConfigError, TypeError, ValueError) as exc:
+        return {}, f"no aircraft analysis: the file's config does not load ({exc})"
+    base = default_params(config)
+    n = len(np.asarray(coupling.g))
+    rp = RunParams(**{k: columns.get(k, np.broadcast_to(getattr(base, k), (n,)))
+                      for k in RunParams._fields})  # fmt: skip
+    try:
+        parts, converged = loop_parts_of_runs(config, rp, *coupling)
+    except ValueError as exc:
+        return {}, f"no aircraft analysis: {exc}"
+    bad = ~converged
+    flat = aircraft_margins.flatten(aircraft_margins.analyse(parts))
+    for v in flat.values():
+        v[bad] = np.nan
+    note = f"{int(bad.sum())} runs' conditions did not trim: no aircraft analysis" * bool(bad.any())
+    return {f"aircraft_{k}": v for k, v in flat.items()}, note
+
+
+def aircraft_attrs(fields: dict) -> dict[str, dict[str, str]]:
+    """``long_name`` and ``equation`` of the ``aircraft_*`` fields (docs/analysis.md)."""
+    from hafc_jax.analysis.aircraft_margins import field_text
+
+    where = "docs/analysis.md, the aircraft's closed loop"
+    return {k: {"long_name": field_text(k.removeprefix("aircraft_")), "equation": where}
+            for k in fields}  # fmt: skip
 
 
 def stability_counts(eig_real, eig_imag) -> dict[str, int]:

@@ -29,6 +29,11 @@ def add_parser(subparsers) -> None:
         "--weights", default="0,1,0", metavar="WP,WQ,WR",
         help="rank by this weighted sum of the p, q, r ISE (default 0,1,0: pitch)",
     )  # fmt: skip
+    p.add_argument(
+        "--aircraft", action="store_true",
+        help="also print every analysed run's margins of the aircraft's closed loop (hafc "
+        "analyze; docs/analysis.md) beside the paper's plant-input delay margin",
+    )  # fmt: skip
     p.set_defaults(func=run)
 
 
@@ -161,7 +166,68 @@ def analysis_lines(fields: dict) -> list[str]:
         st = np.asarray(fields["plant_closed_loop_stable"])
         out.append(f"  closed loop stable on every axis: {int((st == 1).all(axis=1).sum())} of "
                    f"{st.shape[0]}")  # fmt: skip
+    if "aircraft_delay_margin_s" in fields:
+        out += _aircraft_summary(fields)
     return out
+
+
+def _spread(v, scale=1.0, fmt=".1f") -> str:
+    v = np.asarray(v, float)
+    v = v[np.isfinite(v)] * scale
+    if not v.size:
+        return "none finite"
+    return f"{v.min():{fmt}} / {np.median(v):{fmt}} / {v.max():{fmt}} ({v.size} finite)"
+
+
+def _aircraft_summary(fields: dict) -> list[str]:
+    stable = np.asarray(fields["aircraft_closed_loop_stable"], float) == 1
+    every = _spread(np.asarray(fields["aircraft_delay_margin_s"], float)[stable], 1e3)
+    out = ["aircraft's closed loop (hafc analyze): delay margin, ms, of the stable ones:",
+           f"  one delay on all surfaces: {every}"]  # fmt: skip
+    dm = np.asarray(fields["aircraft_inputs_delay_margin_s"], float)[stable]
+    for k, name in enumerate(("aileron", "elevator", "rudder")):
+        out.append(f"  at the {name} alone: {_spread(dm[:, k], 1e3)}")
+    a = np.asarray(fields["aircraft_disk_simultaneous_alpha"], float)[stable]
+    out.append(f"  simultaneous disk margin alpha: {_spread(a, 1.0, '.3f')}")
+    out.append(f"  closed loop stable: {int(stable.sum())} of {stable.size}")
+    return out
+
+
+AIRCRAFT_COLUMNS = (
+    ("paper DM q ms", "plant_delay_margin_s", 1, 1e3),
+    ("DM all ms", "aircraft_delay_margin_s", None, 1e3),
+    ("DM ail ms", "aircraft_inputs_delay_margin_s", 0, 1e3),
+    ("DM elev ms", "aircraft_inputs_delay_margin_s", 1, 1e3),
+    ("DM rud ms", "aircraft_inputs_delay_margin_s", 2, 1e3),
+    ("disk ail", "aircraft_disk_alpha", 0, 1.0),
+    ("disk elev", "aircraft_disk_alpha", 1, 1.0),
+    ("disk rud", "aircraft_disk_alpha", 2, 1.0),
+    ("disk all", "aircraft_disk_simultaneous_alpha", None, 1.0),
+    ("growth 1/s", "aircraft_growth_rate", None, 1.0),
+)
+
+
+def aircraft_table(res, fields: dict) -> str:
+    """A markdown table, a row an analysed run: its grid values, simulated status, the paper's
+    plant-input delay margin (pitch) and the aircraft loop's margins."""
+    if "aircraft_delay_margin_s" not in fields:
+        return "aircraft analysis: none (`hafc analyze FILE` adds it)"
+    from hafc_jax.closed_loop import STATUS_NAMES
+
+    rows = np.flatnonzero(np.isfinite(np.asarray(fields["aircraft_growth_rate"], float)))
+    axes = res.axis_names
+    status = res.metric("status") if "status" in res.metric_names else None
+    head = [*axes, "status", *(c[0] for c in AIRCRAFT_COLUMNS)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for i in rows:
+        cells = [f"{float(res.param(a)[i]):g}" for a in axes]
+        cells.append(STATUS_NAMES.get(int(status[i]), "?") if status is not None else "")
+        for _, name, axis, scale in AIRCRAFT_COLUMNS:
+            v = np.asarray(fields[name], float)[i]
+            v = v if axis is None else v[axis]
+            cells.append(f"{v * scale:.4g}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def tune_summary(path) -> str:
@@ -220,6 +286,8 @@ def run(args) -> int:
         weights = _weights(args.weights)
         with Results(args.results) as res:
             print(summary(res, max(0, args.n), weights))
+            if args.aircraft:
+                print(aircraft_table(res, read_analysis_fields(args.results)))
         if args.csv:
             from hafc_jax.explore.table import write_csv
 

@@ -18,6 +18,9 @@ from ._devices import batch_devices as batch_devices
 from ._devices import chunk_rows as chunk_rows
 from ._devices import chunk_sizes as chunk_sizes
 from ._devices import run_chunked as run_chunked
+from ._linear_loop import LinearLoopNumbers as LinearLoopNumbers
+from ._linear_loop import linear_loop_numbers as linear_loop_numbers
+from ._linear_loop import loop_parts_of_runs as loop_parts_of_runs
 from ._loop import LoopState as LoopState
 from ._loop import initial_state as initial_state
 from ._metrics import STATUS_DIVERGED as STATUS_DIVERGED

@@ -28,6 +28,7 @@ import xarray as xr
 from xarray.backends import BackendArray
 from xarray.core import indexing
 
+from hafc_jax.io.analysis_store import SCALES
 from hafc_jax.io.hdf5 import (
     HISTORY_PREFIX,
     PARAM_PREFIX,
@@ -38,7 +39,7 @@ from hafc_jax.io.hdf5 import (
 )
 
 ANALYSIS_GROUP = "analysis"
-_SCALES = ("combination", "rate", "root", "coef")
+_SCALES = SCALES
 
 
 def _attrs(ds) -> dict:

@@ -74,9 +74,21 @@ TMP_GROUP = "analysis_tmp"
 ANALYSIS_SCHEMA = "hafc-jax-analysis/1"
 
 
+# the aircraft's closed loop (analysis/aircraft_margins.py): which fields are per surface
+# (broken at an actuator input) and which per closed-loop mode
+_PER_SURFACE = ("aircraft_inputs_", "aircraft_disk_")
+# the dimension scales the group holds (datasets that are not fields)
+SCALES = ("combination", "rate", "surface", "mode", "root", "coef")
+_PER_MODE = ("aircraft_eig_",)
+
+
 def _dims(name: str, arr: np.ndarray) -> tuple[str, ...]:
     if arr.ndim == 1:
         return ("combination",)
+    if arr.ndim == 2 and name.startswith(_PER_MODE):
+        return ("combination", "mode")
+    if arr.ndim == 2 and name.startswith(_PER_SURFACE):
+        return ("combination", "surface")
     if arr.ndim == 2:
         return ("combination", "rate")
     if arr.ndim == 3:
@@ -134,6 +146,7 @@ def _write(f, path, rows, fields, field_attrs, group_attrs) -> None:
     for name, data in (
         ("combination", np.arange(n, dtype=np.int64)),
         ("rate", np.array(["p", "q", "r"], dtype=object)),
+        ("surface", np.array(["aileron", "elevator", "rudder"], dtype=object)),
         ("root", np.arange(3, dtype=np.int64)),
         ("coef", np.arange(4, dtype=np.int64)),
     ):
@@ -152,7 +165,12 @@ def _write(f, path, rows, fields, field_attrs, group_attrs) -> None:
         full = np.full((n, *arr.shape[1:]), _fill(arr.dtype), dtype=arr.dtype)
         full[rows] = arr
         ds = g.create_dataset(name, data=full)
-        for i, d in enumerate(_dims(name, full)):
+        dims = _dims(name, full)
+        if "mode" in dims and "mode" not in scales:
+            scales["mode"] = g.create_dataset("mode", data=np.arange(full.shape[1]))
+            scales["mode"].make_scale("mode")
+            scales["mode"].attrs["long_name"] = "closed-loop mode, by real part descending"
+        for i, d in enumerate(dims):
             ds.dims[i].attach_scale(scales[d])
         for k, v in field_attrs.get(name, {}).items():
             ds.attrs[k] = v
@@ -173,7 +191,7 @@ def read_analysis(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, ob
         if GROUP not in f:
             raise ResultsFileError(f"{path} has no analysis group; run `hafc analyze {path}`")
         g = f[GROUP]
-        scales = {"combination", "rate", "root", "coef"}
+        scales = set(SCALES)
         fields = {k: g[k][...] for k in g if k not in scales}
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in g.attrs.items()}
     return fields, attrs
@@ -186,7 +204,7 @@ def read_analysis_with_attrs(path: str | Path) -> tuple[dict[str, np.ndarray], d
         if GROUP not in f:
             raise ResultsFileError(f"{path} has no analysis group; run `hafc analyze {path}`")
         g = f[GROUP]
-        scales = {"combination", "rate", "root", "coef"}
+        scales = set(SCALES)
         fields, attrs = {}, {}
         for k in g:
             if k in scales:
