@@ -15,6 +15,9 @@
 - ``hafc study laws [--quick] [--laws a,b] [--out DIR]``: every law with a bounded linear
   analysis tuned for the same twelve scenarios under the same verified margin requirement, and
   the single-case design against the robust one (``hafc_jax.studies.laws``; docs/study.md).
+- ``hafc study aircraft [--quick] [--out DIR]``: the paper's and the aircraft's predicted delay
+  margins against simulation over damage cases 0-6 x 80, 100, 130 kt
+  (``hafc_jax.studies.aircraft_prediction``; docs/analysis.md).
 """
 
 from __future__ import annotations
@@ -96,13 +99,26 @@ def add_parser(subparsers) -> None:
     lw.add_argument("--laws", default="", help="comma-separated cases (default: all)")
     lw.add_argument("--out", default="out/study", help="where robust_laws.{json,md} go")
     lw.set_defaults(func=run_laws)
+    ac = sub.add_parser(
+        "aircraft",
+        help="both delay-margin predictors against simulation over damage cases 0-6 x 3 speeds",
+        description="The main job's design flown in damage cases 0-6 at 80, 100, 130 kt: the "
+        "paper's predicted delay margin and the aircraft's linearised closed loop's, against a "
+        "batched bisection of the destabilising delay (hafc_jax.studies.aircraft_prediction; "
+        "docs/analysis.md; about 3 min on 2 cores; --quick: 3 scenarios, 3 halvings).",
+    )
+    ac.add_argument("--quick", action="store_true", help="a smoke run")
+    ac.add_argument("--out", default="out/study", help="where aircraft_prediction.{json,md} go")
+    ac.set_defaults(func=run_aircraft)
     p.set_defaults(func=lambda args: _usage(p))
 
 
 def _usage(p) -> int:
     from hafc_jax.cli.main import UserError
 
-    raise UserError("name a study: prediction, claims, robust or laws (hafc study --help)")
+    raise UserError(
+        "name a study: prediction, claims, robust, laws or aircraft (hafc study --help)"
+    )
 
 
 def run_prediction(args) -> int:
@@ -183,5 +199,22 @@ def run_laws(args) -> int:
     study = laws.compare(quick=args.quick, cases=cases)
     print(laws.markdown(study))
     for p in laws.write(study, args.out):
+        print(f"wrote {p}")
+    return 0
+
+
+def run_aircraft(args) -> int:
+    from hafc_jax.cli.main import UserError
+    from hafc_jax.plotting import OutputPathError, check_output_dir
+
+    try:
+        check_output_dir(args.out)
+    except OutputPathError as exc:
+        raise UserError(f"--out: {exc}") from None
+    from hafc_jax.studies import aircraft_prediction
+
+    paths = aircraft_prediction.main(args.out, quick=args.quick)
+    print(paths[1].read_text())
+    for p in paths:
         print(f"wrote {p}")
     return 0
