@@ -28,7 +28,7 @@ SECTIONS = {
                 "multisine_amplitude", "multisine_freqs_hz", "multisine_start_s"),
     "actuators": ("actuator", "actuator_tau_s", "position_limit", "rate_limit", "delay_max_s"),
     "sensors and disturbances": ("accel_estimate", "accel_filter_tau_s", "delay_s",
-                                 "gyro_noise_std", "seed"),
+                                 "gyro_noise_std", "seed", "turbulence", "turbulence_w20_kt"),
     "bounds": ("bound_rate", "bound_angle", "bound_speed_fraction", "bound_weight"),
     "metrics": ("hf_cutoff_factor", "pe_window_s"),
     # every law's learning parameters: the paper's, then those the laws declare (hafc_jax/laws)
@@ -77,6 +77,9 @@ OTHER = {
                     "delay_s"),
     "accel_estimate": ("", "angular acceleration for the laws: ideal (the true one) or a "
                        "first-order derivative filter", ""),
+    "turbulence": ("", "none, or Dryden turbulence (MIL-F-8785C) on the GTM's aerodynamics, "
+                   "intensity turbulence_w20_kt (docs/aircraft.md)",
+                   "'dryden' needs plant = 'gtm' and altitude_ft in [10, 1000]"),
     "pe_window_s": ("s", "window [t0, t1) of the persistent-excitation levels (Eqs. (29), "
                     "(30), (62))", "0 <= t0 < t1, t0 < duration_s; t1 may be inf"),
 }  # fmt: skip

@@ -42,6 +42,11 @@ def _axes(stem: str, group: str, rule: str, unit: str, symbol: str, label: str) 
     ]
 
 
+# Dryden turbulence intensities by name (MIL-F-8785C: the wind speed at 20 ft, W20, in kt)
+TURBULENCE_KT = {"light": 15.0, "moderate": 30.0, "severe": 45.0}
+# the altitudes its low-altitude scale lengths and intensities hold for (aircraft/turbulence.py)
+TURBULENCE_ALTITUDE_FT = (10.0, 1000.0)
+
 RUN_FIELDS: tuple[Field, ...] = (
     # learning rates (Eqs. (15), (17)-(18), (22)-(23)), per axis: the direct weights' and the
     # indirect estimates' column of each axis has its own (docs/controller.md, "Per-axis rates")
@@ -71,6 +76,14 @@ RUN_FIELDS: tuple[Field, ...] = (
     Field("delay_s", "disturbance", NONNEGATIVE, "s", "delay (s)", "transport delay"),
     Field("gyro_noise_std", "disturbance", NONNEGATIVE, "rad/s", "gyro noise σ", "gyro noise"),
     Field("seed", "disturbance", INTEGER, "", "seed", "noise seed", integer=True),
+    Field(
+        "turbulence_w20_kt",
+        "disturbance",
+        NONNEGATIVE,
+        "kt",
+        "W20",
+        "Dryden turbulence: wind speed at 20 ft (15 light, 30 moderate, 45 severe)",
+    ),
     # divergence bounds
     Field("bound_rate", "bounds", POSITIVE, "rad/s", "|ω|max", "rate bound"),
     Field("bound_angle", "bounds", POSITIVE, "rad", "|Δα|max", "alpha/beta deviation bound"),

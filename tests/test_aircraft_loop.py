@@ -89,7 +89,7 @@ def _reduced_field(case):
     ctx = StepContext(
         t_step=jnp.asarray(0.0), command=jnp.zeros(3), damage_on=jnp.asarray(1.0),
         noise=jnp.zeros(3), buffer=jnp.zeros((s.delay_buffer_len, 3)), u_step=jnp.zeros(3),
-        in_window=jnp.asarray(0.0),
+        in_window=jnp.asarray(0.0), gust_noise=jnp.zeros(0),
     )  # fmt: skip
 
     def field(z):

@@ -18,6 +18,8 @@
 - ``hafc study aircraft [--quick] [--out DIR]``: the paper's and the aircraft's predicted delay
   margins against simulation over damage cases 0-6 x 80, 100, 130 kt
   (``hafc_jax.studies.aircraft_prediction``; docs/analysis.md).
+- ``hafc study turbulence [--spec S] [--results F] [--out DIR]``: the direct law's Gamma in
+  Dryden turbulence of every intensity (``hafc_jax.studies.turbulence``; docs/study.md).
 """
 
 from __future__ import annotations
@@ -110,6 +112,17 @@ def add_parser(subparsers) -> None:
     ac.add_argument("--quick", action="store_true", help="a smoke run")
     ac.add_argument("--out", default="out/study", help="where aircraft_prediction.{json,md} go")
     ac.set_defaults(func=run_aircraft)
+    tu = sub.add_parser(
+        "turbulence",
+        help="the direct law's Gamma in Dryden turbulence of every intensity (docs/study.md)",
+        description="Sweep the direct law's Gamma x Dryden W20 (0, 15, 30, 45 kt) x 3 seeds "
+        "(sweeps/turbulence_gamma.toml; resumed where its file exists) and tabulate the seed "
+        "means of ISE, HF and elevator activity (hafc_jax.studies.turbulence; about 1 min).",
+    )
+    tu.add_argument("--spec", default="sweeps/turbulence_gamma.toml", help="the sweep")
+    tu.add_argument("--results", default="out/turbulence_gamma.h5", help="its results file")
+    tu.add_argument("--out", default="out/study", help="where turbulence_gamma.{json,md} go")
+    tu.set_defaults(func=run_turbulence)
     p.set_defaults(func=lambda args: _usage(p))
 
 
@@ -117,7 +130,7 @@ def _usage(p) -> int:
     from hafc_jax.cli.main import UserError
 
     raise UserError(
-        "name a study: prediction, claims, robust, laws or aircraft (hafc study --help)"
+        "name a study: prediction, claims, robust, laws, aircraft or turbulence (hafc study --help)"
     )
 
 
@@ -216,5 +229,21 @@ def run_aircraft(args) -> int:
     paths = aircraft_prediction.main(args.out, quick=args.quick)
     print(paths[1].read_text())
     for p in paths:
+        print(f"wrote {p}")
+    return 0
+
+
+def run_turbulence(args) -> int:
+    from hafc_jax.cli.main import main
+
+    out = Path(args.results)
+    resume = ["--resume"] if out.exists() else []
+    if main(["sweep", args.spec, "-o", str(out), "--no-progress", *resume]) != 0:
+        return 2
+    from hafc_jax.studies import turbulence
+
+    study = turbulence.table(out)
+    print(turbulence.markdown(study))
+    for p in turbulence.write(study, args.out):
         print(f"wrote {p}")
     return 0

@@ -86,6 +86,9 @@ class SimConfig(BaseModel):
     delay_max_s: float = 0.2
     # sensors and estimates
     accel_estimate: Literal["ideal", "filter"] = "ideal"
+    # Dryden turbulence on the GTM's air data (aircraft/turbulence.py), intensity
+    # turbulence_w20_kt; "none": the program has no gust states at all
+    turbulence: Literal["none", "dryden"] = "none"
     accel_filter_tau_s: float = 0.02
     # divergence bounds
     bound_rate: float = 5.0  # |p|, |q|, |r| rad/s
@@ -108,6 +111,7 @@ class SimConfig(BaseModel):
     doublet_amplitude: float = 0.05  # rad/s of pitch-rate command
     delay_s: float = 0.0
     gyro_noise_std: float = 0.0
+    turbulence_w20_kt: float = 0.0  # Dryden intensity (turbulence = "dryden"): light 15 kt
     damage_case: int = 4
     seed: int = 0
 
@@ -118,6 +122,9 @@ class SimConfig(BaseModel):
         may be infinite (JSON writes inf as "Infinity")."""
         if not isinstance(data, dict):
             return data
+        word = data.get("turbulence_w20_kt")
+        if isinstance(word, str) and word in names.TURBULENCE_KT:  # light, moderate, severe
+            data = {**data, "turbulence_w20_kt": names.TURBULENCE_KT[word]}
         for key, value in data.items():
             field = cls.model_fields.get(key)
             if field is None:
@@ -201,6 +208,18 @@ class SimConfig(BaseModel):
     def _consistent(self) -> SimConfig:
         if self.inversion_model == "true" and self.plant != "linear":
             raise ValueError("inversion_model = 'true' needs plant = 'linear'")
+        if self.turbulence == "dryden" and self.plant != "gtm":
+            raise ValueError("turbulence = 'dryden' needs plant = 'gtm' (gusts act on its aero)")
+        lo, hi = names.TURBULENCE_ALTITUDE_FT
+        if self.turbulence == "dryden" and not lo <= self.altitude_ft <= hi:
+            raise ValueError(
+                f"turbulence = 'dryden' is implemented for altitude_ft in [{lo:g}, {hi:g}] (the "
+                f"standard's low-altitude model), got {self.altitude_ft:g}"
+            )
+        if self.turbulence == "none" and self.turbulence_w20_kt > 0:
+            raise ValueError(
+                "turbulence_w20_kt > 0 needs turbulence = 'dryden' (the program has no gusts)"
+            )
         if self.delay_s > self.delay_max_s:
             raise ValueError(f"delay_s {self.delay_s} exceeds delay_max_s {self.delay_max_s}")
         if self.n_steps == 0:

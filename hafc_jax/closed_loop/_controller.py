@@ -8,7 +8,7 @@ contributions (their direct increments and model revisions) come through ``_laws
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 from jax import Array
@@ -27,19 +27,29 @@ class Constants(NamedTuple):
     Pb: Array  # (6, 3) P b of Eq. (16)
     floor: Array  # absolute Tikhonov floor of the guarded inverse
     hf_cutoff: Array  # rad/s
+    dryden: Any  # the gust filters (aircraft.turbulence.Dryden), None without turbulence
 
 
-def constants(params: Params) -> Constants:
+def constants(params: Params, structure: Structure | None = None) -> Constants:
     g = params.gains
     # Eq. (16)'s closed form for diagonal gains (checked against scipy in
     # tests/test_analysis_lyapunov.py), not the 36 x 36 numerical solve: no LAPACK call in the
     # compiled run, which on several host devices can hang (docs/design.md, Devices)
     P = control.pi_lyapunov_matrix(g.kp, g.ki)
     _, b = control.error_matrices(g.kp, g.ki)
+    dryden = None
+    if structure is not None and structure.turbulence == "dryden":
+        from ..aircraft.turbulence import dryden as make_dryden
+
+        pp = params.plant  # the GTM's: its trim speed, altitude and the airframe's span
+        altitude = -pp.initial_state.position[2]
+        w20 = params.disturbance.turbulence_w20_kt
+        dryden = make_dryden(pp.speed_trim, altitude, w20, pp.gtm.airframe.span)
     return Constants(
         Pb=P @ b,
         floor=g.inversion_floor * jnp.linalg.norm(params.model.Bs),
         hf_cutoff=params.monitor.hf_cutoff_factor * g.ref_a[1],
+        dryden=dryden,
     )
 
 

@@ -16,6 +16,7 @@ from jax import Array
 
 from .. import control
 from ..aircraft.actuators import ActuatorParams, actuator_rate, saturated
+from ..aircraft.turbulence import N_STATES as N_GUST_STATES
 from ..laws import LawSignals
 from . import _controller as controller
 from . import _laws as laws
@@ -44,6 +45,7 @@ class LoopState(NamedTuple):
     accel_z: Array  # (3,) derivative filter state
     hp: Array  # (2,) high-pass filter states [q error, elevator]
     quad: Quadratures
+    gust: Array  # (6,) Dryden filter states (aircraft/turbulence.py); (0,) without turbulence
 
 
 class StepContext(NamedTuple):
@@ -56,6 +58,7 @@ class StepContext(NamedTuple):
     buffer: Array  # (N, 3) past commands
     u_step: Array  # (3,) command at t_k (set after the first stage)
     in_window: Array  # PE window indicator at t_k
+    gust_noise: Array  # (4,) unit-intensity white noise held over the step; (0,) without
 
 
 class Signals(NamedTuple):
@@ -91,6 +94,7 @@ def initial_state(structure: Structure, plant, params: Params) -> LoopState:
         integral=zero3, laws=laws.init_states(structure, params), accel_z=zero3,
         hp=jnp.zeros(2),
         quad=Quadratures(zero3, s0, s0, s0, s0, s0),
+        gust=jnp.zeros(N_GUST_STATES if structure.turbulence == "dryden" else 0),
     )  # fmt: skip
 
 
@@ -151,7 +155,13 @@ def vector_field(
         applied = jnp.clip(u_del, -lim, lim)
         d_surf = jnp.zeros(3)
 
-    d_plant = plant.derivative(params.plant, z.plant, applied, ctx.damage_on)
+    if structure.turbulence == "dryden":  # the gust filters and the air mass they move
+        f = c.dryden
+        d_gust = f.A @ z.gust + f.B @ ctx.gust_noise
+        d_plant = plant.derivative(params.plant, z.plant, applied, ctx.damage_on, f.C @ z.gust)
+    else:
+        d_gust = z.gust
+        d_plant = plant.derivative(params.plant, z.plant, applied, ctx.damage_on)
     d_integral = control.integrator_derivative(out.omega_e, sat)
 
     # adaptive laws (the angular-acceleration estimate: the plant's own, or the derivative
@@ -184,7 +194,7 @@ def vector_field(
 
     dz = LoopState(
         plant=d_plant, surfaces=d_surf, omega_m=out.d_omega_m, integral=d_integral, laws=d_laws,
-        accel_z=d_accel_z, hp=d_hp, quad=d_quad,
+        accel_z=d_accel_z, hp=d_hp, quad=d_quad, gust=d_gust,
     )  # fmt: skip
     sig = Signals(
         omega=meas.omega, omega_m=z.omega_m, x=meas.x, omega_e=out.omega_e, command=command,

@@ -78,6 +78,7 @@ class Disturbance(NamedTuple):
     delay_s: Array
     gyro_noise_std: Array
     seed: Array  # int32
+    turbulence_w20_kt: Array  # Dryden W20, kt (read where the structure has turbulence)
 
 
 class Bounds(NamedTuple):
@@ -156,7 +157,7 @@ def to_params(run: RunParams, vectors: VectorLeaves, plant: Any, model: Any) -> 
         actuation=Actuation(
             r.actuator_tau_s, vectors.position_limit, vectors.rate_limit, r.accel_filter_tau_s
         ),
-        disturbance=Disturbance(r.delay_s, r.gyro_noise_std, r.seed),
+        disturbance=Disturbance(r.delay_s, r.gyro_noise_std, r.seed, r.turbulence_w20_kt),
         bounds=Bounds(r.bound_rate, r.bound_angle, r.bound_speed_fraction, r.bound_weight),
         monitor=Monitor(r.hf_cutoff_factor, vectors.pe_window),
         damage=Damage(r.damage_case, r.damage_onset_s),
@@ -175,7 +176,8 @@ def _concrete(x) -> np.ndarray | None:
 def check_params(params: RunParams, config: SimConfig | None = None) -> RunParams:
     """Refuse concrete values that break a run parameter's rule (``hafc_jax.parameters``, the
     same rules the config and the sweep grid apply) and, given ``config``, a delay_s above its
-    delay_max_s (the ring buffer would hold its oldest value). Traced leaves are not checked."""
+    delay_max_s (the ring buffer would hold its oldest value) and, with Dryden turbulence, an
+    altitude outside its model's range. Traced leaves are not checked."""
     for name, leaf in params._asdict().items():
         a = _concrete(leaf)
         if a is None or not a.size:
@@ -193,6 +195,15 @@ def check_params(params: RunParams, config: SimConfig | None = None) -> RunParam
             f"delay_s {float(np.max(d))!r} exceeds delay_max_s {config.delay_max_s}"
             " (a static config key: raise it)"
         )
+    h = _concrete(params.altitude_ft)
+    lo, hi = names.TURBULENCE_ALTITUDE_FT
+    if config is not None and config.turbulence == "dryden" and h is not None and h.size:
+        out = h[(h < lo) | (h > hi)]
+        if out.size:
+            raise ConfigError(
+                f"altitude_ft {float(out[0])!r} is outside [{lo:g}, {hi:g}] ft, where the Dryden "
+                "model is implemented (turbulence = 'dryden')"
+            )
     return params
 
 

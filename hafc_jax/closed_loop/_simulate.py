@@ -51,6 +51,9 @@ from ._structure import Structure, structure
 tmap = jax.tree_util.tree_map
 
 
+GUST_STREAM = 2**31 - 1  # the turbulence's noise stream of a run's key (never a step index)
+
+
 def plant_of(s: Structure):
     """The static plant object of a structure."""
     return GTMPlant() if s.plant == "gtm" else LinearPlant()
@@ -116,10 +119,11 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
     ``initial``: the loop's state at t = 0 (default ``_loop.initial_state``: the plant at its
     trim, every controller state zero), e.g. to start the weights elsewhere."""
     dt = s.dt
-    c = controller.constants(params)
+    c = controller.constants(params, s)
     z0 = initial_state(s, plant, params) if initial is None else initial
     buf0 = jnp.broadcast_to(params.model.surfaces_trim, (s.delay_buffer_len, 3))
     key = jax.random.PRNGKey(params.disturbance.seed)
+    gust_key = jax.random.fold_in(key, GUST_STREAM)  # apart from the gyro noise's fold_in(key, i)
     wd_i, ph_i = _selected_indices(s)
     w_start, w_end = params.monitor.pe_window[0], params.monitor.pe_window[1]
 
@@ -130,6 +134,10 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
             jax.random.fold_in(key, i), (3,)
         )
         in_window = ((t >= w_start) & (t < w_end)).astype(jnp.float64)
+        if s.turbulence == "dryden":  # its own stream of the run's seed, one draw a step
+            gust_noise = jax.random.normal(jax.random.fold_in(gust_key, i), (4,)) / jnp.sqrt(dt)
+        else:
+            gust_noise = jnp.zeros(0)
         ctx = StepContext(
             t_step=t,
             command=controller.pilot_command(s, params.command, params.gains.ref_a, t),
@@ -138,6 +146,7 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
             buffer=buf,
             u_step=jnp.zeros(3),
             in_window=in_window,
+            gust_noise=gust_noise,
         )
 
         def f(zs, ts, u_step, first):

@@ -25,6 +25,7 @@ class Structure:
     controller: str  # "continuous" | "sampled"
     actuator: str  # "first_order" | "ideal"
     accel_estimate: str  # "ideal" | "filter"
+    turbulence: str  # "none" | "dryden" (gust filter states in the loop)
     command: str  # "doublet" | "multisine"
     n_multisine: int  # number of multisine frequencies (a shape)
     dt: float  # the step: sets the scan length with the horizon, and the delay grid
@@ -57,6 +58,7 @@ def structure(config: SimConfig) -> Structure:
         controller=config.controller,
         actuator=config.actuator,
         accel_estimate=config.accel_estimate,
+        turbulence=config.turbulence,
         command=config.command,
         n_multisine=len(config.multisine_freqs_hz),
         dt=config.dt,

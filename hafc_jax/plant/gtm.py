@@ -71,10 +71,16 @@ class GTMPlant:
         return jnp.nan_to_num(truth), valid
 
     def derivative(
-        self, params: GTMPlantParams, state: GTMState, surfaces: Array, damage_on: Array
+        self,
+        params: GTMPlantParams,
+        state: GTMState,
+        surfaces: Array,
+        damage_on: Array,
+        gust: Array | None = None,
     ) -> GTMState:
+        """``gust``: [u_g, v_g, w_g, p_g] of the air mass (turbulence), None for still air."""
         controls = Controls(surfaces, params.throttle_pct)
-        return state_derivative(params.gtm, state, controls, params.damage_case, damage_on)
+        return state_derivative(params.gtm, state, controls, params.damage_case, damage_on, gust)
 
     def sense(self, params: GTMPlantParams, state: GTMState) -> Measurement:
         """The measurement without the true angular acceleration (``omega_dot`` is nan): air
