@@ -102,8 +102,16 @@ def _side(pred, lo, hi):
     return "in bracket"
 
 
-def run_study(design=None, cases=CASES, speeds=SPEEDS_KT, iterations=ITERATIONS) -> dict:
-    """The study's numbers (module docstring)."""
+def run_study(
+    design=None,
+    cases=CASES,
+    speeds=SPEEDS_KT,
+    iterations=ITERATIONS,
+    scan=SCAN_S,
+    plain_bisection=True,
+) -> dict:
+    """The study's numbers (module docstring); ``plain_bisection=False`` leaves the bisection
+    alone out (its columns nan)."""
     design = design or DESIGN
     cfg = gtm_config(mu=design["mu"])
     rows = [{"damage_case": int(k), "eas_kt": float(e)} for k in cases for e in speeds]
@@ -115,10 +123,12 @@ def run_study(design=None, cases=CASES, speeds=SPEEDS_KT, iterations=ITERATIONS)
     div0 = diverged(cfg, traj, AXES)
     paper, aircraft, air, converged = _predictions(cfg, params, traj, design)
     t1 = time.time()
-    b_lo, b_hi, _ = delay_bisection([design["gamma"]] * n, iterations, lo=1e-3, cfg=cfg,
-                                    rows=rows, axes=AXES)  # fmt: skip
-    b_lo, b_hi = np.where(div0, 0.0, b_lo), np.where(div0, 0.0, b_hi)
-    lo, hi = first_unstable_delay(cfg, design, rows, SCAN_S, iterations)
+    b_lo, b_hi = np.full(n, np.nan), np.full(n, np.nan)
+    if plain_bisection:
+        b_lo, b_hi, _ = delay_bisection([design["gamma"]] * n, iterations, lo=1e-3, cfg=cfg,
+                                        rows=rows, axes=AXES)  # fmt: skip
+        b_lo, b_hi = np.where(div0, 0.0, b_lo), np.where(div0, 0.0, b_hi)
+    lo, hi = first_unstable_delay(cfg, design, rows, np.asarray(scan), iterations)
     lo, hi = np.where(div0, 0.0, lo), np.where(div0, 0.0, hi)
     t2 = time.time()
     at = {}
@@ -159,7 +169,7 @@ def run_study(design=None, cases=CASES, speeds=SPEEDS_KT, iterations=ITERATIONS)
             "duration_s": cfg.duration_s,
             "dt": cfg.dt,
             "iterations": iterations,
-            "scan_s": [float(SCAN_S[0]), float(SCAN_S[-1]), float(SCAN_S[1] - SCAN_S[0])],
+            "scan_s": [float(scan[0]), float(scan[-1]), float(scan[1] - scan[0])],
             "delay_range_s": [1e-3, cfg.delay_max_s],
             "axes_watched": "p, q, r",
         },  # fmt: skip
