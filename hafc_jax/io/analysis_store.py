@@ -96,6 +96,18 @@ def _dims(name: str, arr: np.ndarray) -> tuple[str, ...]:
     raise ValueError(f"analysis field {name!r} has unsupported shape {arr.shape}")
 
 
+SURFACE_LABELS = ("aileron", "elevator", "rudder")
+
+
+def component_labels(name: str, arr: np.ndarray) -> tuple[str, ...] | None:
+    """The labels of a per-combination field's second axis (p, q, r or the surfaces); None for
+    a field per closed-loop mode, root or coefficient."""
+    dims = _dims(name, np.asarray(arr))
+    if len(dims) != 2:
+        return None
+    return {"rate": ("p", "q", "r"), "surface": SURFACE_LABELS}.get(dims[1])
+
+
 def _fill(dtype) -> float | int:
     return np.nan if np.dtype(dtype).kind == "f" else -1
 
@@ -146,7 +158,7 @@ def _write(f, path, rows, fields, field_attrs, group_attrs) -> None:
     for name, data in (
         ("combination", np.arange(n, dtype=np.int64)),
         ("rate", np.array(["p", "q", "r"], dtype=object)),
-        ("surface", np.array(["aileron", "elevator", "rudder"], dtype=object)),
+        ("surface", np.array(SURFACE_LABELS, dtype=object)),
         ("root", np.arange(3, dtype=np.int64)),
         ("coef", np.arange(4, dtype=np.int64)),
     ):

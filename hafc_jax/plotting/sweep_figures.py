@@ -205,7 +205,7 @@ def _analysis_fields(res) -> tuple[dict, dict]:
     return cached
 
 
-RATE_LABELS = ("p", "q", "r")
+RATE_LABELS = ("p", "q", "r")  # component_labels gives this tuple for per-rate fields
 _AXIS_WORDS = {"p": "roll rate p", "q": "pitch rate q", "r": "yaw rate r"}
 # The quantities figures name in words (text, units); others keep their dataset name.
 READABLE = {
@@ -267,19 +267,25 @@ def _metric_values(res, metric: str) -> tuple[np.ndarray, str]:
     long_name = attrs.get(name, {}).get("long_name", "")
     if vals.ndim == 1:
         return vals, name
-    if vals.ndim > 2:
+    from ..io.analysis_store import component_labels
+
+    labels = component_labels(name, vals)
+    if vals.ndim > 2 or labels is None:
         raise FigureError(
             f"analysis variable '{name}' has shape {vals.shape[1:]} per combination; only "
-            "per-axis variables (combination, rate) can be drawn"
+            "per-axis variables (combination, rate or surface) can be drawn"
         )
+    what = "rate axis" if labels == RATE_LABELS else "surface"
     if not comp:
-        raise FigureError(f"analysis variable '{name}' is per rate axis; write {name}:<p|q|r>")
-    if comp not in RATE_LABELS:
-        raise FigureError(f"analysis variable '{name}' has rates p, q, r; got '{comp}'")
+        raise FigureError(
+            f"analysis variable '{name}' is per {what}; write {name}:<{'|'.join(labels)}>"
+        )
+    if comp not in labels:
+        raise FigureError(f"analysis variable '{name}' has {', '.join(labels)}; got '{comp}'")
     short = long_name.split(";")[0].split(",")[0] if long_name else ""
     formula = any(ch in short for ch in "_^/=")  # a symbol, not words: left out of a label
     lab = f"{name} ({comp})" + (f"\n{short}" if short and len(short) < 60 and not formula else "")
-    return vals[:, RATE_LABELS.index(comp)], readable_label(name, comp, lab)
+    return vals[:, labels.index(comp)], readable_label(name, comp, lab)
 
 
 def _reduced_values(res, how: str, metric: str) -> tuple[np.ndarray, str]:
