@@ -73,6 +73,7 @@ def structure(config: SimConfig) -> Structure:
 # number and never recompiles)
 STRUCTURE_KEYS = (
     "plant", "linear_model", "inversion_model", "laws", "direct", "indirect", "indirect_basis",
-    "controller", "actuator", "accel_estimate", "command", "multisine_freqs_hz" + " (its length)",
+    "controller", "actuator", "accel_estimate", "turbulence", "command",
+    "multisine_freqs_hz" + " (its length)",
     "dt", "duration_s", "save_every", "delay_max_s", "checkpoint",
 )  # fmt: skip
