@@ -246,7 +246,7 @@ def test_loop_at_a_time_disk_margins_match_python_control(batches):
             A, B, C, _ = _ss_loop(stacked, row)
             for i in range(3):
                 dmi, dgm, dpm = ct.disk_margins(_channel_ss(A, B, C, i), w)
-                assert abs(one.alpha[row, i] - dmi) <= 1e-6 * dmi, (row, i)
+                assert abs(one.margin[row, i] - dmi) <= 1e-6 * dmi, (row, i)
                 if dmi > 2 - 1e-9:  # a channel without gain: S = 1, alpha = 2, where the disk
                     # gain margin (1 + a/2)/(1 - a/2) is singular: rounding decides inf or not
                     assert one.gain_margin_db[row, i] > 200 and dgm > 200, (row, i)
@@ -313,7 +313,7 @@ def test_simultaneous_disk_margin_against_an_independent_mu_lower_bound(batches)
         k = np.argmax(upper, -1)  # the peak: there the two bounds meet
         peak = _rho_max(M[np.arange(len(sel)), k])
         assert np.all(peak <= upper[np.arange(len(sel)), k] * (1 + 1e-9))
-        np.testing.assert_allclose(1.0 / sim.alpha, peak, rtol=1e-6)
+        np.testing.assert_allclose(1.0 / sim.margin, peak, rtol=1e-6)
         n += len(sel)
     assert n == len(CONFIGS) >= 100
 

@@ -36,7 +36,7 @@ def test_the_file_holds_the_aircraft_loop_by_surface(linear_analysed_sweep, caps
     want = aircraft_margins.analyse(parts)
     assert ok.all()
     np.testing.assert_array_equal(fields["aircraft_delay_margin_s"], want.delay_margin_s)
-    np.testing.assert_array_equal(fields["aircraft_disk_alpha"], want.disk.alpha)
+    np.testing.assert_array_equal(fields["aircraft_disk_margin"], want.disk.margin)
     assert main(["inspect", str(path), "--aircraft"]) == 0
     out = capsys.readouterr().out
     assert "| gamma | mu | status | paper DM q ms | DM all ms |" in out

@@ -128,7 +128,7 @@ _FIELD_TEXT = {
     "gain_crossover_freq": "frequency of the phase margin, rad/s (nan: none)",
     "delay_margin_s": "delay margin min_k PM_k/w_k over gain crossovers, s",
     "delay_margin_freq": "frequency of the delay margin, rad/s",
-    "alpha": "disk size alpha = 1/max_w mu(S - I/2)",
+    "margin": "disk margin alpha = 1/max_w mu(S - I/2) (the disk's size)",
     "gain_margin_db": "disk-based gain margin, dB",
     "freq": "frequency of the disk margin, rad/s",
 }

@@ -56,9 +56,11 @@ class LoopMargins(NamedTuple):
 
 
 class DiskMargins(NamedTuple):
-    """Disk margins: ``alpha`` (disk size), gain (dB) and phase (deg) margins, frequency."""
+    """Disk margins: ``margin`` (the disk size alpha), gain (dB) and phase (deg) margins, and
+    the frequency (a margin's name holds "margin": larger is better, as the sweep reductions
+    read it)."""
 
-    alpha: np.ndarray
+    margin: np.ndarray
     gain_margin_db: np.ndarray
     phase_margin_deg: np.ndarray
     freq: np.ndarray

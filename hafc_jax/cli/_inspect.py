@@ -187,7 +187,7 @@ def _aircraft_summary(fields: dict) -> list[str]:
     dm = np.asarray(fields["aircraft_inputs_delay_margin_s"], float)[stable]
     for k, name in enumerate(("aileron", "elevator", "rudder")):
         out.append(f"  at the {name} alone: {_spread(dm[:, k], 1e3)}")
-    a = np.asarray(fields["aircraft_disk_simultaneous_alpha"], float)[stable]
+    a = np.asarray(fields["aircraft_disk_simultaneous_margin"], float)[stable]
     out.append(f"  simultaneous disk margin alpha: {_spread(a, 1.0, '.3f')}")
     out.append(f"  closed loop stable: {int(stable.sum())} of {stable.size}")
     return out
@@ -199,10 +199,10 @@ AIRCRAFT_COLUMNS = (
     ("DM ail ms", "aircraft_inputs_delay_margin_s", 0, 1e3),
     ("DM elev ms", "aircraft_inputs_delay_margin_s", 1, 1e3),
     ("DM rud ms", "aircraft_inputs_delay_margin_s", 2, 1e3),
-    ("disk ail", "aircraft_disk_alpha", 0, 1.0),
-    ("disk elev", "aircraft_disk_alpha", 1, 1.0),
-    ("disk rud", "aircraft_disk_alpha", 2, 1.0),
-    ("disk all", "aircraft_disk_simultaneous_alpha", None, 1.0),
+    ("disk ail", "aircraft_disk_margin", 0, 1.0),
+    ("disk elev", "aircraft_disk_margin", 1, 1.0),
+    ("disk rud", "aircraft_disk_margin", 2, 1.0),
+    ("disk all", "aircraft_disk_simultaneous_margin", None, 1.0),
     ("growth 1/s", "aircraft_growth_rate", None, 1.0),
 )
 
