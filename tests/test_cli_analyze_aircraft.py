@@ -50,3 +50,15 @@ def test_plot_reads_an_aircraft_field_by_surface(linear_analysed_sweep, tmp_path
     assert main([*args, "--metric", f"{metric}:rudder"]) == 0 and png.stat().st_size > 0
     assert main([*args, "--metric", f"{metric}:q"]) == 2
     assert "has aileron, elevator, rudder; got 'q'" in capsys.readouterr().err
+
+
+def test_no_aircraft_leaves_the_fields_out_and_says_so(linear_analysed_sweep, tmp_path):
+    import shutil
+
+    path = tmp_path / "copy.h5"
+    shutil.copy(linear_analysed_sweep, path)
+    assert main(["analyze", str(path), "--no-aircraft"]) == 0
+    fields, attrs = read_analysis(path)
+    assert "plant_delay_margin_s" in fields
+    assert not [k for k in fields if k.startswith("aircraft_")]
+    assert "--no-aircraft" in attrs["aircraft_note"]

@@ -66,6 +66,11 @@ def add_parser(subparsers) -> None:
         choices=("norm", "axis_max", "per_axis"),
         help="how eq. (29)'s sup ||e^T P b|| is formed from the per-axis sups (default: norm)",
     )
+    p.add_argument(
+        "--no-aircraft", action="store_true",
+        help="leave out the aircraft's closed loop (the aircraft_* fields, 50-85 ms a run; "
+        "docs/analysis.md)",
+    )  # fmt: skip
     p.set_defaults(func=run)
 
 
@@ -154,8 +159,9 @@ def _check_can_write(path) -> None:
         )
 
 
-def analyze_file(path, gamma_mode: str | None = None) -> dict:
-    """Run the analysis for the file and store it; returns a summary dict."""
+def analyze_file(path, gamma_mode: str | None = None, aircraft: bool = True) -> dict:
+    """Run the analysis for the file and store it; returns a summary dict. ``aircraft``: with
+    the aircraft's closed loop (``aircraft_*`` fields)."""
     import numpy as np
 
     from hafc_jax.analysis import analyze
@@ -212,7 +218,10 @@ def analyze_file(path, gamma_mode: str | None = None) -> dict:
     ki = gains.get("ki", np.asarray(cfg["ki"])[None, :])
     result = analyze(kp, ki, law=law, **learn, **pe)
     out = flatten_analysis(result)
-    aircraft, aircraft_note = aircraft_fields(config_json, run_columns, result.coupling)
+    if aircraft:
+        aircraft, aircraft_note = aircraft_fields(config_json, run_columns, result.coupling)
+    else:
+        aircraft, aircraft_note = {}, "not asked for (hafc analyze --no-aircraft)"
     out.update(aircraft)
     attrs = {
         "law": law_label(law),
@@ -313,7 +322,7 @@ def stability_counts(eig_real, eig_imag) -> dict[str, int]:
 
 
 def run(args) -> int:
-    s = analyze_file(args.results, args.gamma_mode)
+    s = analyze_file(args.results, args.gamma_mode, aircraft=not args.no_aircraft)
     print(
         f"{args.results}: analysis/ written for {s['n']} combinations (law {s['law']}); "
         f"{s['n_unstable']} with an eigenvalue in the open right half-plane, "

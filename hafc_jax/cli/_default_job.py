@@ -120,7 +120,9 @@ def run_default_job(args, curves_spec=None, map_spec=None, delay_margin_s=None) 
         sub.spec, sub.spec_obj, sub.output = None, spec, str(out)
         _sweep.run(sub)
     t_sweeps = time.perf_counter() - t0
-    summary = analyze_file(p["map"])
+    # the paper's analysis only: the job picks by its plant-input margin, and the aircraft's
+    # loop (about a minute for the 1,024 runs) is `hafc analyze FILE` away
+    summary = analyze_file(p["map"], aircraft=False)
     print(f"{p['map']}: analysis/ written for {summary['n']} combinations (law {summary['law']})")
     try:
         fields, _ = read_analysis(p["map"])
