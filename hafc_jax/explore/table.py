@@ -14,19 +14,19 @@ from ..parameters import GROUP_OF
 
 def quantities(ds, grid: list[str]) -> dict[str, np.ndarray]:
     """Every per-combination quantity of ``ds`` (``open_sweep``) as a flat float64 array in
-    combination order: metrics and analysis fields over the ``grid`` with at most a ``rate``
-    dimension beside it."""
+    combination order: metrics and analysis fields over the ``grid`` with at most a ``rate`` or
+    ``surface`` dimension beside it (``name:q``, ``name:rudder``)."""
     out = {}
     for name, var in ds.data_vars.items():
         if name == "done" or name.startswith(("history_", "param_")):
             continue
         extra = [d for d in var.dims if d not in grid]
-        if var.dtype.kind not in "biuf" or extra not in ([], ["rate"]):
+        if var.dtype.kind not in "biuf" or extra not in ([], ["rate"], ["surface"]):
             continue
         vals = np.asarray(var.transpose(*grid, *extra).values, np.float64)
         flat = vals.reshape(int(np.prod(vals.shape[: len(grid)])), -1)
         if extra:
-            for k, r in enumerate(ds["rate"].values):
+            for k, r in enumerate(ds[extra[0]].values):
                 out[f"{name}:{r}"] = flat[:, k]
         else:
             out[name] = flat[:, 0]
