@@ -127,6 +127,8 @@ def test_every_entry_point_agrees_on_every_value(key, value):
     ok = names.rule_error(key, value) is None
     if key == "delay_s" and ok and value > 0.2:  # beyond the config's default delay_max_s
         ok = False
+    if key == "turbulence_w20_kt" and ok and value > 0:  # needs turbulence = "dryden" (not in
+        ok = False  # BASE): refused by the config and the API alike
     strict_int = names.FIELDS[key].integer and isinstance(value, float)
     try:
         cfg = make_config({**BASE, key: value})

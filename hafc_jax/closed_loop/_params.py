@@ -176,8 +176,9 @@ def _concrete(x) -> np.ndarray | None:
 def check_params(params: RunParams, config: SimConfig | None = None) -> RunParams:
     """Refuse concrete values that break a run parameter's rule (``hafc_jax.parameters``, the
     same rules the config and the sweep grid apply) and, given ``config``, a delay_s above its
-    delay_max_s (the ring buffer would hold its oldest value) and, with Dryden turbulence, an
-    altitude outside its model's range. Traced leaves are not checked."""
+    delay_max_s (the ring buffer would hold its oldest value), a turbulence intensity without
+    the turbulence model and, with it, an altitude outside its range. Traced leaves are not
+    checked."""
     for name, leaf in params._asdict().items():
         a = _concrete(leaf)
         if a is None or not a.size:
@@ -194,6 +195,12 @@ def check_params(params: RunParams, config: SimConfig | None = None) -> RunParam
         raise ConfigError(
             f"delay_s {float(np.max(d))!r} exceeds delay_max_s {config.delay_max_s}"
             " (a static config key: raise it)"
+        )
+    w20 = _concrete(params.turbulence_w20_kt)
+    if config is not None and config.turbulence == "none" and w20 is not None and np.any(w20 > 0):
+        raise ConfigError(
+            f"turbulence_w20_kt {float(np.max(w20))!r} > 0 needs turbulence = 'dryden' (the "
+            "program has no gusts)"
         )
     h = _concrete(params.altitude_ft)
     lo, hi = names.TURBULENCE_ALTITUDE_FT
