@@ -175,7 +175,12 @@ def test_a_clicked_cell_shows_that_combination_with_the_files_values(browser, re
             else:  # an analysis field (prefixed where its name is a sweep's too)
                 ds = f["analysis"][base.removeprefix("analysis_") if base not in f["analysis"]
                                    else base]  # fmt: skip
-            file_v = ds[c, "pqr".index(rate)] if rate else ds[c]
+            if rate:  # the component by the file's own scale (p, q, r or the surfaces)
+                labels = [x.decode() if isinstance(x, bytes) else str(x)
+                          for x in ds.dims[1][0][...]]  # fmt: skip
+                file_v = ds[c, labels.index(rate)]
+            else:
+                file_v = ds[c]
             assert v == file_v or (np.isnan(v) and np.isnan(file_v)), name
         # its histories: the pitch rate drawn is the file's, thinned as the page says
         hsel = page.evaluate("() => Bokeh.documents[0].get_model_by_name('hsel').data")
