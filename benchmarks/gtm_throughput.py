@@ -192,6 +192,7 @@ def vector_field_flops(config, batch: int) -> dict:
         buffer=jnp.zeros((s.delay_buffer_len, 3)),
         u_step=jnp.zeros(3),
         in_window=jnp.asarray(1.0),
+        gust_noise=jnp.zeros(0),  # no turbulence
     )
 
     def f(z):
