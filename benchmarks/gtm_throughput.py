@@ -181,7 +181,7 @@ def vector_field_flops(config, batch: int) -> dict:
     s = structure(config)
     plant = plant_of(s)
     params = resolve(config, default_params(config, gamma=1e2, r=10.0))
-    consts = _controller.constants(params)
+    consts = _controller.constants(params, s)
     z0 = _loop.initial_state(s, plant, params)
     zb = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (batch,) + a.shape), z0)
     ctx = _loop.StepContext(

@@ -80,7 +80,7 @@ def _reduced_field(case):
     rp = default_params(cfg)
     params = resolve(cfg, rp)
     plant = plant_of(s)
-    c = controller.constants(params)
+    c = controller.constants(params, s)
     z0 = initial_state(s, plant, params)
     st0 = z0.plant
     pp = params.plant

@@ -62,3 +62,14 @@ def test_no_aircraft_leaves_the_fields_out_and_says_so(linear_analysed_sweep, tm
     assert "plant_delay_margin_s" in fields
     assert not [k for k in fields if k.startswith("aircraft_")]
     assert "--no-aircraft" in attrs["aircraft_note"]
+
+
+def test_a_run_without_finite_pe_levels_gets_no_loop_and_no_traceback(linear_analysed_sweep):
+    with Results(linear_analysed_sweep) as res:
+        cfg = make_config(json.loads(res.attr("config_json")))
+        rp = RunParams(**{k: res.param(k)[:2] for k in RunParams._fields})
+    g = np.array([[1.0, 1.0, 1.0], [np.nan, 1.0, 1.0]])
+    parts, ok = loop_parts_of_runs(cfg, rp, g, np.zeros((2, 3)))
+    assert ok.tolist() == [True, False]
+    assert np.all(np.isfinite(parts.Ac))  # the stand-in row: analysable, its result discarded
+    aircraft_margins.analyse(parts)

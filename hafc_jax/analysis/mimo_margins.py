@@ -182,7 +182,6 @@ def loop_at_a_time(response, n_rows: int, m: int, w=W_GRID, L=None) -> LoopMargi
 def _select(out, name, fname, rows, i, rank, value, freq, missing):
     """Per row, the candidate with the smallest ``rank`` (ties: lowest frequency)."""
     out[name][:, i] = missing
-    best = np.full(out[name].shape[0], np.inf)
     order = np.lexsort((freq, rank))  # by rank, then frequency
     seen = set()
     for k in order:
@@ -190,7 +189,6 @@ def _select(out, name, fname, rows, i, rank, value, freq, missing):
         if row in seen:
             continue
         seen.add(row)
-        best[row] = rank[k]
         out[name][row, i] = value[k]
         out[fname][row, i] = freq[k]
 

@@ -294,7 +294,10 @@ def aircraft_fields(config_json, columns: dict, coupling) -> tuple[dict, str]:
     flat = aircraft_margins.flatten(aircraft_margins.analyse(parts))
     for v in flat.values():
         v[bad] = np.nan
-    note = f"{int(bad.sum())} runs' conditions did not trim: no aircraft analysis" * bool(bad.any())
+    note = (
+        f"{int(bad.sum())} runs without an aircraft analysis (their condition did not trim"
+        " or their PE levels are not finite)"
+    ) * bool(bad.any())
     return {f"aircraft_{k}": v for k, v in flat.items()}, note
 
 

@@ -134,14 +134,19 @@ def _usage(p) -> int:
     )
 
 
-def run_prediction(args) -> int:
+def _check_out(out) -> None:
+    """``--out`` can take the study's files (one line and exit 2 where not)."""
     from hafc_jax.cli.main import UserError
     from hafc_jax.plotting import OutputPathError, check_output_dir
 
     try:
-        check_output_dir(args.out)
+        check_output_dir(out)
     except OutputPathError as exc:
         raise UserError(f"--out: {exc}") from None
+
+
+def run_prediction(args) -> int:
+    _check_out(args.out)
     from hafc_jax.studies import prediction
 
     argv = ["--plant", args.plant, "--gains", args.gains, "--out", args.out]
@@ -198,17 +203,13 @@ def run_robust(args) -> int:
 
 def run_laws(args) -> int:
     from hafc_jax.cli.main import UserError
-    from hafc_jax.plotting import OutputPathError, check_output_dir
     from hafc_jax.studies import laws
 
     cases = tuple(c for c in args.laws.split(",") if c) or tuple(laws.CASES)
     unknown = [c for c in cases if c not in laws.CASES]
     if unknown:
         raise UserError(f"--laws: unknown case {unknown[0]!r} (known: {', '.join(laws.CASES)})")
-    try:
-        check_output_dir(args.out)
-    except OutputPathError as exc:
-        raise UserError(f"--out: {exc}") from None
+    _check_out(args.out)
     study = laws.compare(quick=args.quick, cases=cases)
     print(laws.markdown(study))
     for p in laws.write(study, args.out):
@@ -217,13 +218,7 @@ def run_laws(args) -> int:
 
 
 def run_aircraft(args) -> int:
-    from hafc_jax.cli.main import UserError
-    from hafc_jax.plotting import OutputPathError, check_output_dir
-
-    try:
-        check_output_dir(args.out)
-    except OutputPathError as exc:
-        raise UserError(f"--out: {exc}") from None
+    _check_out(args.out)
     from hafc_jax.studies import aircraft_prediction
 
     paths = aircraft_prediction.main(args.out, quick=args.quick)

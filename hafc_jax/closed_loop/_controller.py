@@ -14,6 +14,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from .. import control
+from ..aircraft.turbulence import dryden as make_dryden
 from ..laws import Bases
 from ..plant.base import Measurement
 from . import _laws as laws
@@ -30,17 +31,15 @@ class Constants(NamedTuple):
     dryden: Any  # the gust filters (aircraft.turbulence.Dryden), None without turbulence
 
 
-def constants(params: Params, structure: Structure | None = None) -> Constants:
+def constants(params: Params, structure: Structure) -> Constants:
     g = params.gains
     # Eq. (16)'s closed form for diagonal gains (checked against scipy in
     # tests/test_analysis_lyapunov.py), not the 36 x 36 numerical solve: no LAPACK call in the
     # compiled run, which on several host devices can hang (docs/design.md, Devices)
     P = control.pi_lyapunov_matrix(g.kp, g.ki)
     _, b = control.error_matrices(g.kp, g.ki)
-    dryden = None
-    if structure is not None and structure.turbulence == "dryden":
-        from ..aircraft.turbulence import dryden as make_dryden
-
+    dryden = None  # built once a run, outside the step
+    if structure.turbulence == "dryden":
         pp = params.plant  # the GTM's: its trim speed, altitude and the airframe's span
         altitude = -pp.initial_state.position[2]
         w20 = params.disturbance.turbulence_w20_kt

@@ -72,19 +72,21 @@ def linear_loop_numbers(config: SimConfig, rp: RunParams) -> LinearLoopNumbers:
 
 
 def loop_parts_of_runs(config: SimConfig, rp: RunParams, g, c):
-    """``(aircraft_loop.LoopParts, converged)`` of every row of ``rp`` with the laws' coupling
-    ``(g, c)`` ((N, 3) each, ``analysis.coupling``). A row whose trim failed gets another row's
-    numbers as a stand-in (``converged`` False: discard its results); ValueError where none
-    trims."""
+    """``(aircraft_loop.LoopParts, ok)`` of every row of ``rp`` with the laws' coupling
+    ``(g, c)`` ((N, 3) each, ``analysis.coupling``). A row whose trim failed or whose coupling
+    is not finite gets another row's numbers as a stand-in (``ok`` False: discard its
+    results); ValueError where no row is ok."""
     num = linear_loop_numbers(config, rp)
     n = num.A.shape[0]
-    bad = ~num.converged
+    g, c = (np.broadcast_to(np.asarray(x, np.float64), (n, 3)) for x in (g, c))
+    # a trim that failed, or a run whose PE levels are not finite (a nonfinite run's): no loop
+    bad = ~num.converged | ~np.all(np.isfinite(g) & np.isfinite(c), axis=-1)
     if bad.all():
-        raise ValueError("no run's flight condition trims: no linearised loop")
+        raise ValueError("no run trims with finite PE levels: no linearised loop")
     if bad.any():
         good = int(np.flatnonzero(~bad)[0])
         num = LinearLoopNumbers(*(np.where(_row_mask(bad, x), x[good], x) for x in num))
-    g, c = (np.broadcast_to(np.asarray(x, np.float64), (n, 3)) for x in (g, c))
+        g, c = (np.where(bad[:, None], x[good], x) for x in (g, c))
     parts = aircraft_loop.loop_parts(
         num.A, num.B, num.A1s, num.A2s, num.Bs, num.floor, num.kp, num.ki, g, c, num.tau_s,
         num.delay_s,
