@@ -159,7 +159,12 @@ def scenario_lines(rows: list[dict] | None, checked: list[dict] | None) -> list[
             held = "stable" if c["stable_at_min_delay"] else "NOT stable"
             line += (f"; simulated margin in [{c['bisected_lo_s']:.4g}, {c['bisected_hi_s']:.4g}]"
                      f" s, {held} at the constraint's delay")  # fmt: skip
+            if "first_unstable_hi_s" in c:
+                line += (f", first unstable scanned delay in [{c['first_unstable_lo_s']:.4g},"
+                         f" {c['first_unstable_hi_s']:.4g}] s")  # fmt: skip
+                if c["stable_at_min_delay"] and not c["stable_up_to_min_delay"]:
+                    line += " (a smaller delay diverges)"
             if c["check_disagrees"]:
-                line += " (the bisection and the run at the limit disagree)"
+                line += " (the bisection disagrees with the scan or the run at the limit)"
         out.append(line)
     return out

@@ -21,6 +21,7 @@ from ._devices import run_chunked as run_chunked
 from ._linear_loop import LinearLoopNumbers as LinearLoopNumbers
 from ._linear_loop import linear_loop_numbers as linear_loop_numbers
 from ._linear_loop import loop_parts_of_runs as loop_parts_of_runs
+from ._linear_loop import parts_of_numbers as parts_of_numbers
 from ._loop import LoopState as LoopState
 from ._loop import initial_state as initial_state
 from ._metrics import STATUS_DIVERGED as STATUS_DIVERGED

@@ -73,10 +73,14 @@ def linear_loop_numbers(config: SimConfig, rp: RunParams) -> LinearLoopNumbers:
 
 def loop_parts_of_runs(config: SimConfig, rp: RunParams, g, c):
     """``(aircraft_loop.LoopParts, ok)`` of every row of ``rp`` with the laws' coupling
-    ``(g, c)`` ((N, 3) each, ``analysis.coupling``). A row whose trim failed or whose coupling
-    is not finite gets another row's numbers as a stand-in (``ok`` False: discard its
-    results); ValueError where no row is ok."""
-    num = linear_loop_numbers(config, rp)
+    ``(g, c)`` ((N, 3) each, ``analysis.coupling``); see ``parts_of_numbers``."""
+    return parts_of_numbers(linear_loop_numbers(config, rp), g, c)
+
+
+def parts_of_numbers(num: LinearLoopNumbers, g, c):
+    """``(aircraft_loop.LoopParts, ok)`` of every row of ``num`` with the coupling ``(g, c)``
+    ((N, 3) each). A row whose trim failed or whose coupling is not finite gets another row's
+    numbers as a stand-in (``ok`` False: discard its results); ValueError where no row is ok."""
     n = num.A.shape[0]
     g, c = (np.broadcast_to(np.asarray(x, np.float64), (n, 3)) for x in (g, c))
     # a trim that failed, or a run whose PE levels are not finite (a nonfinite run's): no loop

@@ -44,10 +44,11 @@ def tune_figure(data: dict, title: str = "") -> Figure:
         ax.semilogy([best["iteration"]], [best["objective"]], "r*", ms=12, label="best feasible")
     ax.set_ylabel("objective J, (rad/s)$^2$ s")
     ax.legend(fontsize=7)
-    from ..tuning.spec import CONSTRAINTS
+    from ..tuning.spec import constraint_quantity, predictor_of
 
+    predictor = predictor_of(qs)
     for c, (name, lim) in enumerate(zip(cons, limits, strict=True)):
-        q = CONSTRAINTS[name][0]
+        q = constraint_quantity(name, predictor)[0]
         a = fig.add_subplot(gs[1 + c, 0], sharex=ax)
         v = it["quantities"][:, :, qs.index(q)]
         for k in range(N):
@@ -100,8 +101,9 @@ def tune_figure(data: dict, title: str = "") -> Figure:
 def _scenario_panel(ax, rows: list[dict], cons, limits, data: dict) -> None:
     """The answer at every scenario: its objective (bars, log) and its tightest predicted
     margin relative to its limit (markers, right axis; below 1: violated)."""
-    from ..tuning.spec import CONSTRAINTS
+    from ..tuning.spec import constraint_quantity, predictor_of
 
+    predictor = predictor_of(data["quantities"])
     x = np.arange(len(rows))
     J = np.array([r["objective"] for r in rows])
     worst = int(np.argmax(J))
@@ -110,8 +112,9 @@ def _scenario_panel(ax, rows: list[dict], cons, limits, data: dict) -> None:
     ax.set_ylabel("J at the scenario")
     ax.set_xticks(x, [r["scenario"].replace(", ", "\n") for r in rows], fontsize=7)
     used = (data.get("verify") or {}).get("limits", {})
-    mins = [(CONSTRAINTS[c][0], used.get(c, lim)) for c, lim in zip(cons, limits, strict=True)
-            if CONSTRAINTS[c][1] == "min"]  # fmt: skip
+    mins = [(constraint_quantity(c, predictor)[0], used.get(c, lim))
+            for c, lim in zip(cons, limits, strict=True)
+            if constraint_quantity(c, predictor)[1] == "min"]  # fmt: skip
     if mins:
         tw = ax.twinx()
         ratio = [min(r[q] / lim for q, lim in mins) for r in rows]

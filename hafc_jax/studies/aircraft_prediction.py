@@ -6,7 +6,7 @@ damage case 4 at 100 kt), flown in every damage case 0-6 at 80, 100 and 130 kt E
 on the nonlinear GTM of ``studies.prediction.gtm_config`` (10 s, doublet 1-3 s, first-order
 actuators with their limits). For each scenario:
 
-- the undelayed run: its status, whether it diverges (``studies.prediction.diverged`` on p, q
+- the undelayed run: its status, whether it diverges (``closed_loop.divergence.diverged`` on p, q
   and r), and the PE levels the predictions use;
 - the **paper's** prediction: the bounded linear analysis' delay margin at the plant input
   (``plant_delay_margin_s``), the smallest over the three axes (one delay acts on all three);
@@ -16,7 +16,7 @@ actuators with their limits). For each scenario:
 - the simulation: the first destabilising delay, from a scan of ``SCAN_S`` (2.5-200 ms every
   2.5 ms, one batch) narrowed by ``ITERATIONS`` bisections between the last stable and the
   first unstable scanned delay (``first_unstable_delay``); beside it the batched bisection in
-  log(delay) from [1 ms, 300 ms] alone (``studies.prediction.delay_bisection``), which the
+  log(delay) from [1 ms, 300 ms] alone (``closed_loop.divergence.delay_bisection``), which the
   margin's non-monotonicity in the delay can mislead; and one run at each predicted delay
   (stable there means the prediction was not optimistic there).
 
@@ -35,6 +35,7 @@ from ..analysis.excitation import pe_levels
 from ..closed_loop import (
     STATUS_TRIM_FAILED,
     default_params,
+    divergence,
     loop_parts_of_runs,
     simulate_batch,
     stack_params,
@@ -63,33 +64,10 @@ def _predictions(cfg, params, traj, design):
     return paper, aircraft, air, converged
 
 
-def _diverges_at(cfg, design, rows, delays):
-    """Whether each row's run diverges at its delay (one batch)."""
-    ps = [default_params(cfg, gamma=design["gamma"], delay_s=float(d), **r)
-          for d, r in zip(delays, rows, strict=True)]  # fmt: skip
-    return diverged(cfg, simulate_batch(cfg, stack_params(ps)), AXES)
-
-
 def first_unstable_delay(cfg, design, rows, scan, iterations):
-    """``(lo, hi)`` per row: the smallest delay on the grid ``scan`` whose run diverges, and the
-    largest stable one below it, narrowed by ``iterations`` bisections (batched). The margin
-    need not be monotone in the delay (a run can diverge at 50 ms and be stable at 75 ms), so a
-    bisection from a wide bracket alone can report a stable delay beyond the first unstable
-    one; the scan finds the first unstable delay to its spacing. ``hi`` is inf where no scanned
-    delay diverges (``lo`` the last one)."""
-    n, k = len(rows), len(scan)
-    grid = np.repeat(np.asarray(scan)[None], n, 0)
-    div = _diverges_at(cfg, design, [r for r in rows for _ in range(k)], grid.ravel()).reshape(n, k)
-    first = np.where(div.any(-1), np.argmax(div, -1), k)
-    lo = np.where(first > 0, np.asarray(scan)[np.maximum(first - 1, 0)], 0.0)
-    hi = np.where(first < k, np.asarray(scan)[np.minimum(first, k - 1)], np.inf)
-    live = np.isfinite(hi) & (first > 0)
-    for _ in range(iterations):
-        mid = np.where(live, 0.5 * (lo + hi), 0.0)
-        d = _diverges_at(cfg, design, rows, mid)
-        hi = np.where(live & d, mid, hi)
-        lo = np.where(live & ~d, mid, lo)
-    return lo, hi
+    """``closed_loop.divergence.first_unstable_delay`` of the design's runs at ``rows``."""
+    return divergence.first_unstable_delay(cfg, [{"gamma": design["gamma"], **r} for r in rows],
+                                           scan, iterations, AXES)  # fmt: skip
 
 
 def _side(pred, lo, hi):

@@ -41,11 +41,14 @@ from ..analysis.excitation import pe_levels
 from ..closed_loop import (
     build,
     default_params,
+    divergence,
     load_config,
     make_config,
     simulate_batch,
     stack_params,
 )
+from ..closed_loop.divergence import diverged, doublet_end
+from ..closed_loop.divergence import rate_error_derivative as _rate_error_derivative
 from . import delay_loop
 
 Q = 1  # pitch axis
@@ -58,17 +61,6 @@ BASE = dict(
 
 def study_config(**overrides):
     return make_config({**BASE, **overrides})
-
-
-def doublet_end(cfg) -> float:
-    return cfg.doublet_start_s + 2.0 * cfg.doublet_half_period_s
-
-
-def _rate_error_derivative(traj, axis=Q):
-    h = traj.history
-    t = np.asarray(h.t[0])
-    e = np.asarray(h.omega_ref[..., axis] - h.omega[..., axis])
-    return t, np.gradient(e, t[1] - t[0], axis=-1)
 
 
 def dominant_frequency(t, y, t_from, w_min=1.0):
@@ -114,45 +106,14 @@ def frequency_study(gammas, cfg=None):
     }, traj
 
 
-def diverged(cfg, traj, axes=(Q,)):
-    """Per run: left its bounds, or the rate error's derivative on any of ``axes`` (default
-    pitch) oscillates more in the last 1.5 s than 1.5-3 s after the doublet's end (growing)."""
-    status = np.asarray(traj.metrics.status)
-    out = status != 0
-    te = doublet_end(cfg)
-    for axis in axes:
-        t, y = _rate_error_derivative(traj, axis)
-        early = np.max(np.abs(y[:, (t >= te + 1.5) & (t < te + 3.0)]), axis=-1)
-        late = np.max(np.abs(y[:, t >= t[-1] - 1.5]), axis=-1)
-        out = out | ~(late <= early)
-    return out
-
-
 def delay_bisection(gammas, iterations=7, lo=1e-4, hi=None, cfg=None, rows=None, axes=(Q,)):
-    """Batched bisection in log(delay); returns (lo, hi) brackets per Gamma and the trace. A
-    Gamma is a number (the three axes) or three (p, q, r); ``rows``: other run parameters per
-    Gamma (e.g. a scenario's damage case and speed); ``axes``: those ``diverged`` watches."""
+    """Batched bisection in log(delay) (``closed_loop.divergence.delay_bisection``); returns
+    (lo, hi) brackets per Gamma and the trace. A Gamma is a number (the three axes) or three
+    (p, q, r); ``rows``: other run parameters per Gamma (e.g. a scenario's damage case and
+    speed); ``axes``: those ``diverged`` watches."""
     cfg = cfg or study_config()
-    n = len(gammas)
-    lo = np.full(n, lo)
-    hi = np.full(n, cfg.delay_max_s if hi is None else hi)
-    rows = rows or [{}] * n
-    trace = []
-
-    def run(delays):
-        ps = [default_params(cfg, gamma=g, delay_s=d, **r)
-              for g, d, r in zip(gammas, delays, rows, strict=True)]  # fmt: skip
-        return diverged(cfg, simulate_batch(cfg, stack_params(ps)), axes)
-
-    hi_div = run(hi)  # the bracket's top must diverge, else the margin is above it
-    for _ in range(iterations):
-        mid = np.sqrt(lo * hi)
-        div = run(mid)
-        trace.append({"delay": mid.tolist(), "diverged": div.tolist()})
-        hi = np.where(div, mid, hi)
-        lo = np.where(div, lo, mid)
-    hi = np.where(hi_div, hi, np.inf)
-    return lo, hi, trace
+    rows = [{"gamma": g, **r} for g, r in zip(gammas, rows or [{}] * len(gammas), strict=True)]
+    return divergence.delay_bisection(cfg, rows, iterations, lo, hi, axes)
 
 
 def with_actuator_lag(mats, tau):

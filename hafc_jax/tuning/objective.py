@@ -76,16 +76,24 @@ def objective_value(objective: Objective, metrics, horizon_s: float):
     return j + objective.divergence_penalty * remaining_fraction(metrics, horizon_s)
 
 
-def predicted_margins(metrics, run, law: str, axis: int = AXIS_Q):
-    """The analysis' predicted delay margin (s) and phase margin (deg) of ``axis`` at the plant
-    input (``analysis.loop_plant_input``, the ``plant_*`` margins of ``analyze_batch``) from the
-    learning rates of ``run`` (RunParams) and the PE levels the run measured; traceable (one
-    run: scalar leaves)."""
+def predicted_coupling(metrics, run, law: str):
+    """``(g, c, kp, ki)`` ((1, 3) or (3,)): the bounded linear models' coupling of the run's laws
+    (``analysis.coupling``) from the learning rates of ``run`` (RunParams) and the PE levels the
+    run measured, and its PI gains; traceable (one run)."""
     pe = pe_levels(metrics.pe_alpha0, metrics.pe_alpha1, metrics.pe_gamma)
     li = learning_inputs({k: getattr(run, k) for k in LEARNING_FIELDS}, law)
     kp = jnp.stack([run.kp_p, run.kp_q, run.kp_r])
     ki = jnp.stack([run.ki_p, run.ki_q, run.ki_r])
     g, c = coupling_of(law, {**li, **pe, "kp": kp, "ki": ki})
+    return g, c, kp, ki
+
+
+def predicted_margins(metrics, run, law: str, axis: int = AXIS_Q):
+    """The analysis' predicted delay margin (s) and phase margin (deg) of ``axis`` at the plant
+    input (``analysis.loop_plant_input``, the ``plant_*`` margins of ``analyze_batch``) from the
+    learning rates of ``run`` (RunParams) and the PE levels the run measured; traceable (one
+    run: scalar leaves)."""
+    g, c, kp, ki = predicted_coupling(metrics, run, law)
     m = margins_traced(*loop_plant_input(kp, ki, g, c))
     return m.delay_margin_s[0, axis], m.phase_margin_deg[0, axis]
 
@@ -94,6 +102,20 @@ def _margin(which: int, axis: int):
     """The quantity: predicted delay (``which`` 0) or phase (1) margin of ``axis``."""
     return lambda ctx: predicted_margins(ctx["metrics"], ctx["run"], ctx["law"], axis)[which]
 
+
+def _coupling(which: int, axis: int):
+    """The quantity: the coupling ``g`` (``which`` 0) or ``c`` (1) of ``axis``."""
+
+    def value(ctx):
+        v = predicted_coupling(ctx["metrics"], ctx["run"], ctx["law"])[which]
+        return jnp.broadcast_to(v, (1, 3))[0, axis]
+
+    return value
+
+
+# the couplings per axis, traced: the aircraft loop's margin is found on the host from them
+# (tuning/closed_loop.py) and its gradient chained through theirs
+COUPLING_QUANTITIES = tuple(f"coupling_{k}_{a}" for k in "gc" for a in "pqr")
 
 # the traced scalars a gradient function can return (ctx: metrics, run, objective, horizon, law)
 QUANTITIES = {
@@ -108,11 +130,12 @@ QUANTITIES = {
     "ise_p": lambda ctx: ctx["metrics"].ise[0],  # roll
     "ise_q": lambda ctx: ctx["metrics"].ise[AXIS_Q],
     "ise_r": lambda ctx: ctx["metrics"].ise[2],  # yaw
+    **{q: _coupling(i // 3, i % 3) for i, q in enumerate(COUPLING_QUANTITIES)},
 }
 # each margin quantity's axis (the analysis' column)
 MARGIN_AXES = {"delay_margin_s": AXIS_Q, "phase_margin_deg": AXIS_Q, "delay_margin_p_s": 0,
                "delay_margin_r_s": 2, "phase_margin_p_deg": 0, "phase_margin_r_deg": 2}  # fmt: skip
-MARGIN_QUANTITIES = tuple(MARGIN_AXES)
+MARGIN_QUANTITIES = (*MARGIN_AXES, *COUPLING_QUANTITIES)  # need a law with an analysis
 
 
 def law_of(structure) -> str | None:

@@ -33,7 +33,7 @@
     backoff = 1e-3                  # sqp: aim at g = -backoff (normalised) inside each
                                     # linearised constraint
     verify = 3                      # > 0: with min_delay_margin_s, check the converged best by
-                                    # one run with that pure delay (studies.prediction's
+                                    # one run with that pure delay (closed_loop.divergence's
                                     # divergence test); if it is not stable, raise the
                                     # predicted margin's limit by verify_step and go on; once
                                     # a raised limit holds, bisect the bracket once (its
@@ -54,6 +54,11 @@
                                     # softmax | cvar (tuning/scenarios.py)
     temperature = 0.1               # softmax: in units of ln J (the power mean of exponent 1/T)
     cvar_level = 0.8                # cvar: the mean of the worst 1 - level of the weight
+    predictor = "paper"             # what min_delay_margin_s constrains: the paper's per-axis
+                                    # analysis (pitch, plant input), or "closed_loop": one delay
+                                    # on all surfaces of the aircraft's linearised loop
+                                    # (tuning/closed_loop.py; with it only max_hf_fraction
+                                    # besides, and only learning parameters tuned)
 
     [tune.parameters]               # run parameters (hafc_jax.parameters), in order
     gamma = {bounds = [10.0, 3e4], coords = "log", start = [100.0, 3000.0]}
@@ -105,6 +110,29 @@ CONSTRAINTS = {
 }
 
 
+# predictor = "closed_loop": the constraints it changes (their quantity), and the ones it keeps
+CLOSED_LOOP = {"min_delay_margin_s": "aircraft_delay_margin_s"}
+CLOSED_LOOP_KEEPS = ("max_hf_fraction",)
+# run parameters the linearised loop reads besides the couplings (not tunable against it)
+CLOSED_LOOP_FIXED = (
+    *pnames.AXIS_GROUPS["kp"], *pnames.AXIS_GROUPS["ki"], "kp", "ki", "inversion_floor",
+    "actuator_tau_s", "delay_s", "eas_kt", "altitude_ft", "damage_case",
+)  # fmt: skip
+
+
+def constraint_quantity(name: str, predictor: str = "paper") -> tuple[str, str]:
+    """``(quantity, sense)`` of the constraint ``name`` under ``predictor``."""
+    q, sense = CONSTRAINTS[name]
+    if predictor == "closed_loop":
+        q = CLOSED_LOOP.get(name, q)
+    return q, sense
+
+
+def predictor_of(quantities) -> str:
+    """The predictor a tune file's quantities were computed with."""
+    return "closed_loop" if any(q in quantities for q in CLOSED_LOOP.values()) else "paper"
+
+
 _OBJECTIVE_WEIGHTS = ("effort_weight", "hf_weight", "barrier_weight", "divergence_penalty")
 
 
@@ -150,6 +178,7 @@ class TuneTable(_Frozen):
     reduce: Literal["mean", "max", "softmax", "cvar"] = "mean"
     temperature: float = 0.1
     cvar_level: float = 0.8
+    predictor: Literal["paper", "closed_loop"] = "paper"
     parameters: dict[str, ParamSpec]
     objective: dict[str, Any] = {}
     constraints: dict[str, float] = {}
@@ -202,7 +231,7 @@ class TuneSpec(_Frozen):
     def quantities(self) -> tuple[str, ...]:
         extra = []
         for c in self.tune.constraints:
-            q = CONSTRAINTS[c][0]
+            q = constraint_quantity(c, self.tune.predictor)[0]
             if q not in extra:
                 extra.append(q)
         return ("objective", *extra)
@@ -237,6 +266,8 @@ def _check(spec: TuneSpec) -> TuneSpec:
         raise TuneSpecError("give either start lists or scan (which chooses the starts)")
     if t.scan and t.starts > t.scan ** len(t.parameters):
         raise TuneSpecError(f"scan = {t.scan} has fewer points than starts = {t.starts}")
+    if t.predictor == "closed_loop":
+        _check_closed_loop(t)
     import optax
 
     if not t.temperature > 0 or not 0.0 <= t.cvar_level <= 1.0:
@@ -245,6 +276,23 @@ def _check(spec: TuneSpec) -> TuneSpec:
         raise TuneSpecError(f"optimizer {t.optimizer!r} is not an optax optimiser")
     spec.objective()
     return spec
+
+
+def _check_closed_loop(t: TuneTable) -> None:
+    if "min_delay_margin_s" not in t.constraints:
+        raise TuneSpecError('predictor = "closed_loop" constrains min_delay_margin_s: give it')
+    other = [c for c in t.constraints if c not in (*CLOSED_LOOP, *CLOSED_LOOP_KEEPS)]
+    if other:
+        raise TuneSpecError(
+            f'predictor = "closed_loop" offers min_delay_margin_s (one delay on all surfaces)'
+            f" and {', '.join(CLOSED_LOOP_KEEPS)}, not {', '.join(other)}"
+        )
+    fixed = [n for n in t.parameters if n in CLOSED_LOOP_FIXED]
+    if fixed:
+        raise TuneSpecError(
+            f'predictor = "closed_loop": {", ".join(fixed)} set the linearised loop itself; only'
+            " learning parameters can be tuned against it"
+        )
 
 
 def parse_tune_spec(text: str, base_dir: Path | tuple[Path, ...] | None = None) -> TuneSpec:

@@ -31,7 +31,9 @@ every start, the objective J and the constrained quantities with their Jacobians
 The best feasible point is the lowest J over every ok, feasible iterate of every start; it is
 checked (``check``) by simulation: the analysis' predicted margins from the undelayed run's
 PE levels (``analysis.analyze_batch``, the NumPy path), and the delay margin found by
-simulation with ``studies.prediction.delay_bisection`` (plus one run at the constraint's delay).
+simulation (``closed_loop.divergence``): a bisection from a wide bracket, a scan of delays up to
+twice the limit (one batch; right where the simulated margin is not monotone in the delay), and
+one run at the constraint's delay.
 """
 
 from __future__ import annotations
@@ -43,9 +45,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import parameters as pnames
 from ..closed_loop import (
     ConfigError,
     default_params,
+    divergence,
     inputs,
     load_config,
     simulate_batch,
@@ -53,20 +57,25 @@ from ..closed_loop import (
 )
 from ..closed_loop import structure as structure_of
 from ..closed_loop._simulate import check_precision
+from . import closed_loop
 from . import scenarios as robust
 from .gradient import gradient_function, to_coords, to_params
 from .objective import MARGIN_AXES, objective_value
-from .spec import CONSTRAINTS, TuneSpec
+from .spec import TuneSpec, constraint_quantity
 
 AXIS_Q = 1
+CHECK_SCAN = 20  # the check scans delays 0.1, 0.2, ..., 2.0 x the limit (one batch)
 # the delay-margin constraints verify raises together (pitch first: its limit is the bracket's)
 DELAY_LIMITS = ("min_delay_margin_s", "min_delay_margin_p_s", "min_delay_margin_r_s")
 
 
 def watched_axes(spec: TuneSpec) -> tuple[int, ...]:
-    """The axes whose rate error the checks by simulation watch (``studies.prediction.
-    diverged``): pitch, and roll (yaw) where a roll (yaw) margin is constrained."""
+    """The axes whose rate error the checks by simulation watch (``closed_loop.divergence.
+    diverged``): pitch, and roll (yaw) where a roll (yaw) margin is constrained; all three with
+    the closed-loop predictor (its margin is one delay on all surfaces)."""
     c = spec.tune.constraints
+    if spec.tune.predictor == "closed_loop":  # one delay on all surfaces: every axis
+        return (0, 1, 2)
     return tuple(a for a, on in ((0, "min_delay_margin_p_s" in c or "min_phase_margin_p_deg" in c),
                                  (1, True),
                                  (2, "min_delay_margin_r_s" in c or "min_phase_margin_r_deg" in c))
@@ -123,7 +132,7 @@ def normalised_constraints(
     qs = spec.quantities()
     g, idx = [], []
     for name, lim in (limits or spec.tune.constraints).items():
-        q, sense = CONSTRAINTS[name]
+        q, sense = constraint_quantity(name, spec.tune.predictor)
         i = qs.index(q)
         v = values[..., i]
         g.append(1.0 - v / lim if sense == "min" else v / lim - 1.0)
@@ -228,9 +237,11 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
     lo, hi = bounds_in_coords(spec)
     s = structure_of(cfg)
     qs = spec.quantities()
-    fn = gradient_function(s, spec.names, spec.coords, qs, spec.objective(), t.mode, True)
+    traced = closed_loop.traced_quantities(qs)  # the aircraft loop's margin: its couplings
+    fn = gradient_function(s, spec.names, spec.coords, traced, spec.objective(), t.mode, True)
     over = scen.overrides(n_starts) if scen else None
     run, tables, vectors, cn = _run_batch(spec, cfg, n_starts * n_s, over)
+    aircraft = closed_loop.AircraftMargin(cfg, run) if traced != qs else None
     width = hi - lo  # the optimisers work on u = (x - lo) / width in [0, 1]^n
     n_con = len(t.constraints) * n_s  # with scenarios: each constraint at each scenario
     rows = []
@@ -246,6 +257,8 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         batch = np.repeat(x, n_s, axis=0) if scen else x  # starts x scenarios, point-major
         vals, jac, metrics = fn(jnp.asarray(batch), run, tables, vectors, cn)
         vals, jac = np.asarray(vals), np.asarray(jac)
+        if aircraft is not None:  # its margin on the host, its gradient by the chain rule
+            vals, jac = aircraft.assemble(qs, vals, jac)
         status = np.asarray(metrics.status)
         if scen:
             vals, dJ, status, vs, ss, js = reduce_scenarios(spec, scen, vals, jac, status)
@@ -407,12 +420,12 @@ def needs_horizon(spec: TuneSpec, final_check: bool = True) -> None:
 
 
 def check_horizon(cfg):
-    """``cfg`` if its horizon holds the divergence test's two windows (``studies.prediction.
-    diverged``: the doublet's end + 4.5 s), else a one-line ConfigError (``--no-check`` and
-    ``verify = 0`` skip the checks that need it)."""
+    """``cfg`` if its horizon holds the divergence test's two windows (``closed_loop.
+    divergence.diverged``: the doublet's end + 4.5 s), else a one-line ConfigError
+    (``--no-check`` and ``verify = 0`` skip the checks that need it)."""
     from ..closed_loop import ConfigError
-    from ..studies.prediction import doublet_end
 
+    doublet_end = divergence.doublet_end
     if cfg.duration_s < doublet_end(cfg) + 4.5:
         raise ConfigError(
             f"the check by simulation needs duration_s >= doublet end + 4.5 s "
@@ -424,7 +437,7 @@ def check_horizon(cfg):
 
 def stable_at_delay(spec: TuneSpec, params: dict[str, float], delay_s: float, scen=None) -> bool:
     """One forward run of ``params`` with the pure delay ``delay_s`` at the plant input (one
-    per scenario, a batch): does it stay stable (``studies.prediction.diverged``: ok status,
+    per scenario, a batch): does it stay stable (``closed_loop.divergence.diverged``: ok status,
     the rate error's oscillation not growing) in every scenario? The simulated side of the
     delay-margin constraint."""
     return bool(np.all(stable_at_delays(spec, params, delay_s, scen)))
@@ -432,14 +445,12 @@ def stable_at_delay(spec: TuneSpec, params: dict[str, float], delay_s: float, sc
 
 def stable_at_delays(spec: TuneSpec, params: dict[str, float], delay_s: float, scen=None):
     """``stable_at_delay`` per scenario: ``(S,)`` bool (``(1,)`` without a set)."""
-    from ..studies.prediction import diverged
-
     over = {"save_every": 1, **{k: float(v) for k, v in params.items()}}
     cfg = check_horizon(config_of(spec, over))
     rows = [scen.row(k) for k in range(scen.size)] if scen else [{}]
     traj = simulate_batch(cfg, stack_params([default_params(cfg, delay_s=delay_s, **r)
                                              for r in rows]))  # fmt: skip
-    return ~diverged(cfg, traj, watched_axes(spec))
+    return ~divergence.diverged(cfg, traj, watched_axes(spec))
 
 
 def _optax(spec, evaluate, record, x, lo, hi, width, its, n_con):
@@ -566,6 +577,7 @@ def grid_values(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int = 256,
 def _grid_rows(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int) -> dict:
     """``grid_values`` of one run per point."""
     from ..analysis import analyze_batch
+    from ..analysis.coupling import coupling_of
     from ..analysis.excitation import config_law, learning_inputs, pe_levels
     from .objective import LEARNING_FIELDS
 
@@ -576,7 +588,8 @@ def _grid_rows(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int) -> dic
     out = {q: np.empty(m) for q in spec.quantities()}
     status = np.empty(m, np.int32)
     margins = [q for q in out if q in MARGIN_AXES]
-    law = config_law(cfg) if margins else None
+    air = closed_loop.QUANTITY in out
+    law = config_law(cfg) if margins or air else None
     t0 = time.perf_counter()
     for a in range(0, m, chunk):
         b = min(a + chunk, m)
@@ -589,10 +602,18 @@ def _grid_rows(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int) -> dic
         status[a:b] = np.asarray(met.status)[sl]
         if "hf_fraction" in out:
             out["hf_fraction"][a:b] = np.asarray(met.hf_fraction)[sl]
+        if not (margins or air):
+            continue
+        pe = pe_levels(met.pe_alpha0, met.pe_alpha1, met.pe_gamma)
+        learn = {k: np.asarray(getattr(batch, k)) for k in LEARNING_FIELDS}
+        li = learning_inputs(learn, law)
+        if air:  # the aircraft loop of each row (its own trim), at the run's couplings
+            kp = np.stack([np.asarray(getattr(batch, k)) for k in pnames.AXIS_GROUPS["kp"]], -1)
+            ki = np.stack([np.asarray(getattr(batch, k)) for k in pnames.AXIS_GROUPS["ki"]], -1)
+            g, c = coupling_of(law, {**li, **pe, "kp": kp, "ki": ki})
+            margin = closed_loop.AircraftMargin(cfg, batch).margin(np.asarray(g), np.asarray(c))
+            out[closed_loop.QUANTITY][a:b] = margin[sl]
         if margins:
-            pe = pe_levels(met.pe_alpha0, met.pe_alpha1, met.pe_gamma)
-            learn = {k: np.asarray(getattr(batch, k)) for k in LEARNING_FIELDS}
-            li = learning_inputs(learn, law)
             base = {k: li.pop(k) for k in ("gamma", "mu", "lam", "r")}
             an = analyze_batch(
                 np.asarray(cfg.kp)[None], np.asarray(cfg.ki)[None], **base, **pe, law=law,
@@ -628,15 +649,18 @@ def check(
     spec: TuneSpec, params: dict[str, float], iterations: int | None = None, scen=None
 ) -> dict:
     """The best point checked by simulation: predicted margins (NumPy analysis of the
-    undelayed run) and the delay margin by bisection (``studies.prediction``), plus whether a
-    run at the constraint's delay stays stable, and whether the two disagree (the bisection's
-    bracket above the limit and the run at the limit unstable, or the bracket below it and the
-    run stable: a margin not monotone in the delay). With ``scen`` at every scenario (one batch
-    each): the top-level values are the worst (the smallest bracket, stable and feasible where
-    every scenario is), ``scenarios`` the table, ``binding`` the scenarios that are unstable
-    at the constraint's delay or, where none is, the one with the smallest bracket."""
-    from ..studies.prediction import delay_bisection
-
+    undelayed run), the delay margin by bisection from a wide bracket, the first unstable delay
+    of a scan (``CHECK_SCAN`` delays from 0.1 to 2 x the limit, one batch, narrowed by the same
+    number of bisections: right where the margin is not monotone in the delay;
+    ``closed_loop.divergence``), and whether a run at the constraint's delay stays stable.
+    ``stable_up_to_min_delay``: that run is stable and no scanned delay up to the limit
+    diverges. ``check_disagrees``: the bisection and the run at the limit disagree (the
+    bracket above the limit and the run unstable, or below it and the run stable), or the
+    bisection found a stable delay beyond the first unstable scanned one (a margin not
+    monotone in the delay). With ``scen`` at every scenario (one batch each): the top-level
+    values are the worst (the smallest bracket, stable and feasible where every scenario is),
+    ``scenarios`` the table, ``binding`` the scenarios unstable at or below the constraint's
+    delay or, where none is, the one with the smallest first unstable delay."""
     pts = {k: np.array([v]) for k, v in params.items()}
     res = grid_values(spec, pts, 1 if scen is None else scen.size, scen)
     per = res.pop("scenarios", None)
@@ -658,27 +682,39 @@ def check(
     if iters and dm_min is not None:
         over = {"save_every": 1, **{k: float(v) for k, v in params.items()}}
         cfg = check_horizon(config_of(spec, over))
-        rows = [scen.row(k) for k in range(scen.size)] if scen else None
-        g = [cfg.gamma] * len(labels)  # the point's per-axis rates (default_params reads them)
-        lo, hi, _ = delay_bisection(g, iterations=iters, lo=1e-3, cfg=cfg, rows=rows,
-                                    axes=watched_axes(spec))  # fmt: skip
+        # the point's per-axis rates (default_params reads them from cfg) at every scenario
+        rows = [{"gamma": cfg.gamma, **(scen.row(k) if scen else {})} for k in range(len(labels))]
+        axes = watched_axes(spec)
+        lo, hi, _ = divergence.delay_bisection(cfg, rows, iters, 1e-3, None, axes)
+        scan = dm_min * np.arange(1, CHECK_SCAN + 1) / (CHECK_SCAN // 2)  # 0.1 .. 2 x the limit
+        f_lo, f_hi = divergence.first_unstable_delay(cfg, rows, scan, iters, axes)
         stable = stable_at_delays(spec, params, dm_min, scen)
-        disagree = ((lo >= dm_min) & ~stable) | ((hi <= dm_min) & stable)
+        below = np.isfinite(f_hi) & (f_hi <= dm_min * (1 + 1e-12))  # a delay <= limit diverges
+        # the bisection against the run at the limit, and against the scan: a stable delay
+        # found beyond the first unstable scanned one (the margin is not monotone there)
+        disagree = ((lo >= dm_min) & ~stable) | ((hi <= dm_min) & stable) | (lo > f_hi)
         for k, row in enumerate(table):
             row.update(
                 bisected_lo_s=float(lo[k]),
                 bisected_hi_s=float(hi[k]),
+                first_unstable_lo_s=float(f_lo[k]),
+                first_unstable_hi_s=float(f_hi[k]),
                 stable_at_min_delay=bool(stable[k]),
+                stable_up_to_min_delay=bool(stable[k] & ~below[k]),
                 check_disagrees=bool(disagree[k]),
             )
         out.update(
             bisected_lo_s=float(lo.min()), bisected_hi_s=float(hi.min()),
-            stable_at_min_delay=bool(stable.all()), check_disagrees=bool(disagree.any()),
+            first_unstable_lo_s=float(f_lo.min()), first_unstable_hi_s=float(f_hi.min()),
+            scanned_delays_s=[float(scan[0]), float(scan[-1]), int(scan.size)],
+            stable_at_min_delay=bool(stable.all()),
+            stable_up_to_min_delay=bool(np.all(stable & ~below)),
+            check_disagrees=bool(disagree.any()),
             min_delay_margin_s=dm_min, delay_max_s=cfg.delay_max_s,
         )  # fmt: skip
         if scen:
-            bad = np.flatnonzero(~stable)
-            out["binding"] = [labels[k] for k in (bad if len(bad) else [int(np.argmin(lo))])]
+            bad = np.flatnonzero(~stable | below)
+            out["binding"] = [labels[k] for k in (bad if len(bad) else [int(np.argmin(f_hi))])]
     if scen:
         out["scenarios"] = table
     return out
