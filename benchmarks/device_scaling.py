@@ -72,9 +72,9 @@ def previous_path(s, devices):
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
     from hafc_jax.closed_loop._devices import pad_rows
-    from hafc_jax.closed_loop._simulate import _run_condition, plant_of
+    from hafc_jax.closed_loop import plant_of, run_condition
 
-    fn = functools.partial(_run_condition, s, plant_of(s))
+    fn = functools.partial(run_condition, s, plant_of(s))
     one = jax.vmap(fn, in_axes=(None, None, 0, 0))
 
     def batched(a, b, c, d):

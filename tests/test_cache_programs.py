@@ -106,8 +106,8 @@ enable_compilation_cache(0.0)  # as the CLI does: the children after the first c
 import hafc_jax.closed_loop._simulate as sim
 from hafc_jax.closed_loop import default_params, load_config, simulate_batch, stack_params
 traced = []
-real = sim._run_condition
-sim._run_condition = lambda *a: (traced.append(1), real(*a))[1]  # called only by a trace
+real = sim.run_condition
+sim.run_condition = lambda *a: (traced.append(1), real(*a))[1]  # called only by a trace
 cfg = load_config(sys.argv[1]).model_copy(update={
     "duration_s": 0.3, "direct": True, "linear_model": "nasa_synthetic",
     "doublet_start_s": 0.02, "doublet_half_period_s": 0.05})

@@ -169,7 +169,9 @@ def test_main_job_pipeline_and_its_best(analysed, capsys):
         no_progress=True, memory_cap=None, max_file_size=None,
     )  # fmt: skip
     required = 0.2
-    assert run_default_job(args, curves, grid, delay_margin_s=required) == 0
+    from hafc_jax.cli._sweep import run
+
+    assert run_default_job(args, run, curves, grid, delay_margin_s=required) == 0
     text = capsys.readouterr().out
     p = paths(out)
     for key in ("map", "curves", "time", "ise", "hf", "delay", "summary"):

@@ -5,7 +5,7 @@ metrics ``pe_alpha0``, ``pe_alpha1``, ``pe_gamma``) and returns a ``BatchAnalysi
 the coupling, the characteristic polynomial, the exact eigenvalues, the approximations of the
 law (one ``Approximation`` per name of ``approximations.REGIMES``) and the margins of the two
 loops (``margins.Margins``), every array real with the run batch first. Only ``hafc_jax.io``
-flattens it into named datasets (``io.analysis_store.flatten_analysis``); ``analyze_batch`` is
+flattens it into named datasets (``flat.flatten_analysis``); ``analyze_batch`` is
 that flat form, kept for callers of the earlier API.
 """
 
@@ -18,6 +18,7 @@ import numpy as np
 from ._precision import check_precision
 from .approximations import REGIMES, exact_radius, relative_errors
 from .coupling import case_of, coupling_of, law_names
+from .flat import flatten_analysis
 from .loops import loop_learning_rate, loop_plant_input
 from .margins import Margins, margins
 from .roots import poly_roots
@@ -74,11 +75,9 @@ class BatchAnalysis(NamedTuple):
 
 
 def analyze_batch(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law, **law_params):
-    """``analyze``'s result flattened into named real arrays (``io.flatten_analysis``).
+    """``analyze``'s result flattened into named real arrays (``flat.flatten_analysis``).
     Float64 only, as ``analyze`` (``PrecisionError`` when JAX's x64 is off)."""
     check_precision("analyze_batch")
-    from ..io.analysis_store import flatten_analysis
-
     return flatten_analysis(
         analyze(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law, **law_params)
     )
@@ -99,7 +98,7 @@ def analyze(
 
     Arrays are ``(N, 3)`` unless noted: ``charpoly`` ``(N, 3, 4)``, ``eig`` ``(N, 3, 3)``
     (exact roots); margins are ``margins.Margins`` of the learning-rate loop and of the
-    plant-input loop. The stored names (``io.flatten_analysis``) are listed in docs/analysis.md.
+    plant-input loop. The stored names (``flat.flatten_analysis``) are listed in docs/analysis.md.
 
     Runs in float64 only: raises ``PrecisionError`` (a ``ValueError``) when JAX's x64 is off
     (``hafc_jax.enable_x64()`` switches it on) unless ``HAFC_JAX_X64=0`` asks for float32.

@@ -5,8 +5,8 @@ control/ imports nothing from analysis/); these are the same functions, under th
 analysis has always used.
 """
 
-from ..control._lyapunov import PiLyapunov as PiLyapunov
-from ..control._lyapunov import error_matrices as error_matrices
-from ..control._lyapunov import lyapunov_solve as lyapunov_solve
-from ..control._lyapunov import pi_lyapunov as pi_lyapunov
-from ..control._lyapunov import pi_lyapunov_matrix as pi_lyapunov_matrix
+from ..control import PiLyapunov as PiLyapunov
+from ..control import error_matrices as error_matrices
+from ..control import lyapunov_solve as lyapunov_solve
+from ..control import pi_lyapunov as pi_lyapunov
+from ..control import pi_lyapunov_matrix as pi_lyapunov_matrix

@@ -76,7 +76,7 @@ def add_parser(subparsers) -> None:
 
 def field_attrs(origins: dict[str, tuple[str, str, str]]) -> dict[str, dict[str, str]]:
     """``long_name`` and ``equation`` attributes of the stored analysis fields, from where each
-    comes in the nested result (``io.analysis_store.field_origins``; no name parsing)."""
+    comes in the nested result (``analysis.flat.field_origins``; no name parsing)."""
     from hafc_jax.analysis import REGIMES
 
     out = {}
@@ -172,9 +172,10 @@ def analyze_file(path, gamma_mode: str | None = None, aircraft: bool = True) -> 
         learning_inputs,
         pe_levels,
     )
+    from hafc_jax.analysis.flat import field_origins, flatten_analysis
     from hafc_jax.cli.main import UserError
     from hafc_jax.io import Results, ResultsFileError
-    from hafc_jax.io.analysis_store import field_origins, flatten_analysis, write_analysis
+    from hafc_jax.io.analysis_store import write_analysis
     from hafc_jax.tuning.objective import LEARNING_FIELDS
 
     gamma_mode = gamma_mode or DEFAULT_GAMMA_MODE

@@ -95,8 +95,9 @@ def _line(b: dict | None) -> str:
     )
 
 
-def run_default_job(args, curves_spec=None, map_spec=None, delay_margin_s=None) -> int:
-    from hafc_jax.cli import _sweep
+def run_default_job(args, run_spec, curves_spec=None, map_spec=None, delay_margin_s=None) -> int:
+    """The main job (module docstring); ``run_spec(args)`` runs one sweep spec (``hafc sweep``'s
+    own: ``cli._sweep.run``, given so that this module does not import it back)."""
     from hafc_jax.cli._analyze import analyze_file
     from hafc_jax.cli.main import UserError
     from hafc_jax.io import Results, ResultsFileError
@@ -118,7 +119,7 @@ def run_default_job(args, curves_spec=None, map_spec=None, delay_margin_s=None) 
     for spec, out in ((curves_spec, p["curves"]), (map_spec, p["map"])):
         sub = copy.copy(args)
         sub.spec, sub.spec_obj, sub.output = None, spec, str(out)
-        _sweep.run(sub)
+        run_spec(sub)
     t_sweeps = time.perf_counter() - t0
     # the paper's analysis only: the job picks by its plant-input margin, and the aircraft's
     # loop (about a minute for the 1,024 runs) is `hafc analyze FILE` away

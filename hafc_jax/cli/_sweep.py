@@ -178,7 +178,7 @@ def run(args) -> int:
     if not args.spec and getattr(args, "spec_obj", None) is None:  # the main job: two sweeps,
         from hafc_jax.cli._default_job import run_default_job  # the analysis, figures, summary
 
-        return run_default_job(args)
+        return run_default_job(args, run)
     from hafc_jax.cli.main import UserError
     from hafc_jax.io import ResultsFileError, probe_writer
     from hafc_jax.sweep import DEFAULT_OUTPUT, SpecError, budget, default_spec, load_spec, run_sweep

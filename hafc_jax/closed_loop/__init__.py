@@ -42,12 +42,15 @@ from ._params import check_params as check_params
 from ._params import default_params as default_params
 from ._params import expand_axis_groups as expand_axis_groups
 from ._params import stack_params as stack_params
+from ._simulate import check_precision as check_precision
 from ._simulate import compiled as compiled
 from ._simulate import compiled_batch as compiled_batch
 from ._simulate import inputs as inputs
 from ._simulate import ise_pitch as ise_pitch
+from ._simulate import plant_of as plant_of
 from ._simulate import resolve as resolve
 from ._simulate import run as run
+from ._simulate import run_condition as run_condition
 from ._simulate import simulate as simulate
 from ._simulate import simulate_batch as simulate_batch
 from ._simulate import simulate_params as simulate_params

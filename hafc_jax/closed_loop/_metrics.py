@@ -8,7 +8,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from .. import parameters as _names
-from ..control._direct import safe_norm
+from ..control import safe_norm
 
 STATUS_OK = 0
 STATUS_DIVERGED = 1

@@ -18,7 +18,7 @@ from jax import Array
 
 from .. import control
 from ..cache.programs import DiskProgram
-from ..control._direct import fixed_order_sum, safe_norm
+from ..control import fixed_order_sum, safe_norm
 from ..plant.gtm import GTMPlant
 from ..plant.linear import LinearPlant
 from . import _controller as controller
@@ -207,7 +207,7 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
     return Trajectory(metrics=metrics, history=history, final=FinalWeights(W=W, Phi=Phi))
 
 
-def _run_condition(s: Structure, plant, tables, vectors, rp: RunParams, cn: ConditionNumbers):
+def run_condition(s: Structure, plant, tables, vectors, rp: RunParams, cn: ConditionNumbers):
     """``run`` from the run parameters and its condition's numbers; a condition that did not
     trim gets STATUS_TRIM_FAILED (its numbers are the failed solve's: not a flight)."""
     pp, model = plant_and_model(s, cn, rp.damage_case, rp.damage_onset_s, tables)
@@ -224,12 +224,12 @@ def _structure_of(config_or_structure) -> Structure:
 
 @functools.lru_cache(maxsize=64)
 def _compiled(s: Structure):
-    return DiskProgram(functools.partial(_run_condition, s, plant_of(s)), "closed_loop.run", s)
+    return DiskProgram(functools.partial(run_condition, s, plant_of(s)), "closed_loop.run", s)
 
 
 @functools.lru_cache(maxsize=64)
 def _compiled_batch(s: Structure):
-    fn = functools.partial(_run_condition, s, plant_of(s))
+    fn = functools.partial(run_condition, s, plant_of(s))
     return DiskProgram(jax.vmap(fn, in_axes=(None, None, 0, 0)), "closed_loop.batch", s)
 
 
@@ -291,7 +291,7 @@ def simulate(config: SimConfig, params: RunParams, *, jit: bool = True) -> Traje
     s = structure(config)
     tables, vectors, cn = inputs(config, params)
     if not jit:
-        return _run_condition(s, plant_of(s), tables, vectors, params, cn)
+        return run_condition(s, plant_of(s), tables, vectors, params, cn)
     return compiled(s)(tables, vectors, params, cn)
 
 

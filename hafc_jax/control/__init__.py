@@ -18,6 +18,8 @@ from ._basis import indirect_x_scale as indirect_x_scale
 from ._basis import revised_model_increments as revised_model_increments
 from ._basis import sigma_pi_basis as sigma_pi_basis
 from ._basis import sigma_pi_index as sigma_pi_index
+from ._direct import fixed_order_sum as fixed_order_sum
+from ._direct import safe_norm as safe_norm
 from ._inversion import dynamic_inversion as dynamic_inversion
 from ._inversion import guarded_solve as guarded_solve
 from ._lyapunov import PiLyapunov as PiLyapunov

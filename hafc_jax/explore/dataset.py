@@ -134,7 +134,7 @@ def open_sweep(path: str | Path, *, histories: bool = True) -> xr.Dataset:
         grid, shape = res.grid, tuple(res.shape)
         metric_names, history_names = res.metric_names, res.history_names
         root_attrs = res.attrs()
-    # a dimension is named by its axis; a zip group's (and the scenarios', sweep/scenarios.py)
+    # a dimension is named by its axis; a zip group's (and the scenarios', scenario_set.py)
     # by its own name, with each axis a coordinate along it
     dims = [str(g["axes"][0]) if _plain(g) else str(g["dim"]) for g in grid]
     coords: dict[str, xr.Variable] = {}

@@ -138,7 +138,7 @@ def _grid_labels(ds, grid_dims: list[str]) -> tuple[dict[str, list[str]], list[s
     labels, axes = {}, []
     for d in grid_dims:
         members = [a for a in ds.coords if ds[a].dims == (d,) and a != d]
-        if members:  # a zip group, or the scenarios (sweep/scenarios.py)
+        if members:  # a zip group, or the scenarios (scenario_set.py)
             vals = [_labels(ds[a].values) for a in members]
             labels[d] = [
                 ", ".join(f"{a}={v[i]}" for a, v in zip(members, vals, strict=True))

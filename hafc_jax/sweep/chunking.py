@@ -63,7 +63,7 @@ def memory_budget_bytes() -> int:
 
 def n_batch_devices() -> int:
     """How many devices a chunk is split over (``closed_loop._devices.batch_devices``)."""
-    from hafc_jax.closed_loop._devices import batch_devices
+    from hafc_jax.closed_loop import batch_devices
 
     return len(batch_devices())
 
@@ -98,7 +98,7 @@ def auto_batch_size(
 def batch_multiple(n_devices: int | None = None) -> int:
     """What every chosen batch is a multiple of: the largest compiled chunk
     (``closed_loop._devices.chunk_sizes``) on each device, so that no call is padded."""
-    from hafc_jax.closed_loop._devices import chunk_sizes
+    from hafc_jax.closed_loop import chunk_sizes
 
     return max(chunk_sizes()) * (n_batch_devices() if n_devices is None else n_devices)
 

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from .. import parameters as pnames
-from .spec import SpecError
+from .errors import SpecError
 
 PREFIX = "dobjective_dln_"
 OBJECTIVE_NAME = "objective"

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .scenarios import SCENARIO_DIM
+from ..scenario_set import SCENARIO_DIM
 from .spec import SpecError, SweepSpec
 
 

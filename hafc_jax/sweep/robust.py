@@ -1,4 +1,4 @@
-"""Robust reductions over a sweep's scenarios (``[scenarios]``, sweep/scenarios.py; issue 19).
+"""Robust reductions over a sweep's scenarios (``[scenarios]``, scenario_set.py; issue 19).
 
 For one quantity (a metric component or an analysis variable, ``(n_combinations,)``) and the
 statuses, per design point (the grid without its last dimension, ``scenario``):
@@ -25,15 +25,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .scenarios import SCENARIO_DIM
+from ..scenario_set import SCENARIO_DIM, larger_is_better
 
 REDUCTIONS = ("worst", "mean", "quantile", "binding", "holds")
 TRIM_FAILED = 3
-
-
-def larger_is_better(name: str) -> bool:
-    """Margins (and closed-loop-stable flags) are better larger; everything else smaller."""
-    return "margin" in name or "stable" in name
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ bounds, flight condition, damage case: the axis names are ``RunParams`` field na
     seed = 0                         # a scalar is a one-value axis
 
     [scenarios]                      # optional: every grid point runs every scenario, one
-    damage_case = [0, 4]             # more dimension, the last (sweep/scenarios.py; its
+    damage_case = [0, 4]             # more dimension, the last (scenario_set.py; its
     eas_kt = [80.0, 130.0]           # reductions: sweep/robust.py)
 
     [output]
@@ -57,7 +57,8 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from .. import parameters as names
 from .._textfile import loads_toml, read_text
-from .scenarios import ScenarioError, ScenarioSet, parse_scenarios
+from ..scenario_set import ScenarioError, ScenarioSet, parse_scenarios
+from .errors import SpecError
 
 # The run parameters (hafc_jax/parameters.py: one list for the spec, the closed loop, the
 # files and the plots). The spec is validated before the closed loop (JAX) is imported.
@@ -71,10 +72,6 @@ DAMAGE_CASES = names.DAMAGE_CASES
 _TOP_KEYS = (
     "name", "description", "base", "zip", "overrides", "grid", "scenarios", "output", "figure",
 )  # fmt: skip
-
-
-class SpecError(ValueError):
-    """A sweep spec that cannot be used; the message is one line."""
 
 
 class _Frozen(BaseModel):
@@ -122,7 +119,7 @@ class SweepSpec(_Frozen):
     output: OutputSpec = OutputSpec()
     figures: tuple[FigureSpec, ...] = ()
     source_toml: str = ""
-    # the [scenarios] table (sweep/scenarios.py): its axes are the last of ``axes``, zipped
+    # the [scenarios] table (scenario_set.py): its axes are the last of ``axes``, zipped
     scenarios: ScenarioSet | None = None
 
     @property

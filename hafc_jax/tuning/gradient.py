@@ -30,14 +30,16 @@ from ..cache.programs import DiskProgram
 from ..closed_loop import (
     ConfigError,
     SimConfig,
+    Structure,
     batch_devices,
+    check_precision,
     default_params,
     inputs,
+    plant_of,
     run_chunked,
+    run_condition,
     structure,
 )
-from ..closed_loop._simulate import _run_condition, check_precision, plant_of
-from ..closed_loop._structure import Structure
 from .objective import MARGIN_QUANTITIES, QUANTITIES, Objective, law_of
 
 MODES = ("auto", "forward", "reverse")
@@ -93,7 +95,7 @@ def _quantities(s, plant, names, coords, quantities, objective, law, x, run, tab
     p = to_params(x, coords)
     repl = {f: p[i] for i, name in enumerate(names) for f in _fields(name)}
     run = run._replace(**repl)
-    traj = _run_condition(s, plant, tables, vectors, run, cn)
+    traj = run_condition(s, plant, tables, vectors, run, cn)
     ctx = dict(metrics=traj.metrics, run=run, objective=objective, horizon=s.n_steps * s.dt,
                law=law)  # fmt: skip
     vals = jnp.stack([jnp.asarray(QUANTITIES[q](ctx), jnp.float64) for q in quantities])

@@ -33,7 +33,7 @@ from ..analysis.coupling import case_of, coupling_of
 from ..analysis.excitation import learning_inputs, pe_levels
 from ..analysis.loops import loop_plant_input
 from ..analysis.margins import margins_traced
-from ..closed_loop._metrics import STATUS_DIVERGED, STATUS_NONFINITE
+from ..closed_loop import STATUS_DIVERGED, STATUS_NONFINITE
 
 AXIS_Q = 1
 # every law's learning parameters (RunParams fields of the "learning" group)

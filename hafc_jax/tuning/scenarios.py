@@ -1,6 +1,6 @@
 """Tuning over a scenario set (issue 19): one design, every scenario.
 
-A tune spec's ``[scenarios]`` table is the sweep's (``sweep/scenarios.py``: a grid or an
+A tune spec's ``[scenarios]`` table is the sweep's (``scenario_set.py``: a grid or an
 explicit list of run parameters, optional weights); every iterate of every start runs every
 scenario, starts x scenarios in one batched gradient call. Per start:
 
@@ -20,7 +20,7 @@ scenario, starts x scenarios in one batched gradient call. Per start:
 - every **constraint holds at every scenario**: each scenario's normalised constraint is its own
   column of the SQP (constraint-major: constraint j of scenario s is column ``j S + s``);
 - the **quantities** a start reports are the worst over its scenarios (the smallest margin, the
-  largest HF fraction and ISE; ``sweep.robust.larger_is_better``), with the reduced objective in
+  largest HF fraction and ISE; ``scenario_set.larger_is_better``), with the reduced objective in
   the objective's place; the per-scenario values are kept beside them;
 - a start's **status** is its worst scenario's (not ok where any scenario left its bounds).
 
@@ -35,8 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..sweep.robust import larger_is_better
-from ..sweep.scenarios import ScenarioSet
+from ..scenario_set import ScenarioSet, larger_is_better
 
 REDUCTIONS = ("mean", "max", "softmax", "cvar")
 

@@ -75,7 +75,7 @@
     min_delay_margin_p_s = 0.05     # roll and yaw (also min_phase_margin_p_deg, _r_deg)
     min_delay_margin_r_s = 0.05
 
-    [scenarios]                     # optional (sweep/scenarios.py): one design for all of
+    [scenarios]                     # optional (scenario_set.py): one design for all of
     damage_case = [0, 4]            # them; constraints at every scenario, the objective
     eas_kt = [80.0, 100.0]          # reduced by `reduce`, the checks run at every scenario
 """
@@ -93,7 +93,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 
 from .. import parameters as pnames
 from .._textfile import loads_toml, read_text
-from ..sweep.scenarios import ScenarioError, ScenarioSet, parse_scenarios
+from ..scenario_set import ScenarioError, ScenarioSet, parse_scenarios
 from .objective import Objective
 
 CONSTRAINTS = {

@@ -48,6 +48,7 @@ import numpy as np
 from .. import parameters as pnames
 from ..closed_loop import (
     ConfigError,
+    check_precision,
     default_params,
     divergence,
     inputs,
@@ -56,7 +57,6 @@ from ..closed_loop import (
     stack_params,
 )
 from ..closed_loop import structure as structure_of
-from ..closed_loop._simulate import check_precision
 from . import closed_loop
 from . import scenarios as robust
 from .gradient import gradient_function, to_coords, to_params

@@ -27,7 +27,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict
 
-from .. import parameters as names
+from . import parameters as names
 
 SCENARIO_DIM = "scenario"
 MAX_SCENARIOS = 100_000  # a scenario set is what every design point runs: checked before it is made
@@ -139,3 +139,9 @@ def parse_scenarios(raw: Any, grid_axes: tuple[str, ...], where: str = "scenario
         weights=tuple(float(w) for w in weights),
         quantile=float(q),
     )
+
+
+def larger_is_better(name: str) -> bool:
+    """Margins (and closed-loop-stable flags) are better larger; everything else smaller: the
+    direction of every reduction over scenarios (worst, binding, holds)."""
+    return "margin" in name or "stable" in name
