@@ -71,8 +71,8 @@ def previous_path(s, devices):
     import jax
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-    from hafc_jax.closed_loop._devices import pad_rows
     from hafc_jax.closed_loop import plant_of, run_condition
+    from hafc_jax.closed_loop._devices import pad_rows
 
     fn = functools.partial(run_condition, s, plant_of(s))
     one = jax.vmap(fn, in_axes=(None, None, 0, 0))

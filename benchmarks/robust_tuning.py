@@ -28,7 +28,11 @@ objectives, their ratios (``tuner / other``; the goal at most 0.95 at equal wall
 best verified points), runs, the load average.
 
 ``nice python benchmarks/robust_tuning.py`` writes ``benchmarks/results/robust_tuning.json``
-(``--out``); ``--quick`` is a smoke run (the linear plant, two scenarios, tiny budgets).
+(``--out``); ``--spec`` races another tune spec (e.g.
+``sweeps/tune/robust_direct_closed_loop.toml``: every contender's feasibility by the aircraft's
+linearised loop, written to ``robust_tuning_<stem>.json``), ``--reference-factor`` the reference
+random search's budget; ``--quick`` is a smoke run (the linear plant, two scenarios, tiny
+budgets).
 """
 
 from __future__ import annotations
@@ -194,6 +198,7 @@ def run(spec, batch, seed, reference_factor):
         "random": random_search(spec, scen, budget, batch, seed),
         "optuna": optuna_search(spec, scen, budget, seed),
         "random_10x": random_search(spec, scen, reference_factor * budget, batch, seed + 1),
+        # (named 10x for the default reference_factor; the factor used is in the results)
     }
     for v in out.values():
         v["simulated"] = simulated(spec, scen, v["params"])
@@ -219,14 +224,21 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="smoke run (linear plant, tiny)")
     ap.add_argument("--batch", type=int, default=32, help="random search points per batch")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "robust_tuning.json"))
+    ap.add_argument("--spec", default=str(SPEC), help="the tune spec raced (default: %(default)s)")
+    ap.add_argument("--reference-factor", type=float, default=10.0,
+                    help="the reference random search's budget in tuner wall-clocks")  # fmt: skip
+    ap.add_argument("--out", default=None,
+                    help="results JSON (default benchmarks/results/<spec stem>.json)")  # fmt: skip
     a = ap.parse_args(argv)
     load0 = os.getloadavg()
     if a.quick:
         spec = parse_tune_spec(QUICK.format(root=ROOT))
         res = run(spec, batch=4, seed=a.seed, reference_factor=1.5)
     else:
-        res = run(load_tune_spec(SPEC), batch=a.batch, seed=a.seed, reference_factor=10.0)
+        res = run(load_tune_spec(a.spec), batch=a.batch, seed=a.seed,
+                  reference_factor=a.reference_factor)  # fmt: skip
+    name = "robust_tuning" if Path(a.spec) == SPEC else f"robust_tuning_{Path(a.spec).stem}"
+    a.out = a.out or str(ROOT / "benchmarks" / "results" / f"{name}.json")
     res["load_average"] = {"before": load0, "after": os.getloadavg()}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=2, default=float))
