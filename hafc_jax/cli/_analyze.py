@@ -98,7 +98,7 @@ def field_attrs(origins: dict[str, tuple[str, str, str]]) -> dict[str, dict[str,
 
 def sweep_config(res) -> dict:
     """The few config values the analysis needs, from the file's ``config_json``."""
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
 
     raw = res.attr("config_json")
     if not raw:
@@ -133,7 +133,7 @@ def sweep_config(res) -> dict:
 def _check_can_write(path) -> None:
     """The file can take the analysis group: writable, no live sweep writing it, not left open
     by a killed one (resume that first)."""
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
     from hafc_jax.io import probe_writer
     from hafc_jax.io.superblock import SuperblockError, read_superblock
     from hafc_jax.sweep.budget import BudgetError, check_writable
@@ -173,7 +173,7 @@ def analyze_file(path, gamma_mode: str | None = None, aircraft: bool = True) -> 
         pe_levels,
     )
     from hafc_jax.analysis.flat import field_origins, flatten_analysis
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
     from hafc_jax.io import Results, ResultsFileError
     from hafc_jax.io.analysis_store import write_analysis
     from hafc_jax.tuning.objective import LEARNING_FIELDS

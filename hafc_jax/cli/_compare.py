@@ -211,7 +211,7 @@ def difference_figure(ra, rb, *, metric, x="", y="", select_text=(), relative=Fa
 
 
 def run(args) -> int:
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
     from hafc_jax.io import Results, ResultsFileError
     from hafc_jax.plotting import OutputPathError, check_output, save
     from hafc_jax.plotting.sweep_figures import FigureError

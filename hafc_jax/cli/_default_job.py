@@ -99,7 +99,7 @@ def run_default_job(args, run_spec, curves_spec=None, map_spec=None, delay_margi
     """The main job (module docstring); ``run_spec(args)`` runs one sweep spec (``hafc sweep``'s
     own: ``cli._sweep.run``, given so that this module does not import it back)."""
     from hafc_jax.cli._analyze import analyze_file
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
     from hafc_jax.io import Results, ResultsFileError
     from hafc_jax.io.analysis_store import read_analysis
     from hafc_jax.plotting import save

@@ -37,7 +37,7 @@ def load(args):
 
     from ..closed_loop import ConfigError, parse_overrides
     from ..tuning.spec import TuneSpecError, load_tune_spec
-    from .main import UserError
+    from .errors import UserError
 
     if not Path(args.spec).is_file():
         raise UserError(f"spec file not found: {args.spec}")
@@ -62,7 +62,7 @@ def run(args) -> int:
     from ..tuning import evaluate
     from ..tuning.gradient import to_params
     from ..tuning.tuner import config_of, scan_starts, scenarios_of, start_points
-    from .main import UserError
+    from .errors import UserError
 
     spec = load(args)
     cfg = config_of(spec)

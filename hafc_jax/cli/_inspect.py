@@ -261,7 +261,7 @@ def tune_summary(path) -> str:
 
 
 def _weights(text: str) -> tuple[float, float, float]:
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
 
     try:
         w = tuple(float(x) for x in text.split(","))
@@ -273,7 +273,7 @@ def _weights(text: str) -> tuple[float, float, float]:
 
 
 def run(args) -> int:
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
     from hafc_jax.io import Results, ResultsFileError
     from hafc_jax.io.tune_store import is_tune_file
 

@@ -58,7 +58,7 @@ def add_parser(subparsers) -> None:
 
 def _check(args) -> None:
     from ..parameters import DAMAGE_CASE_TEXT, DAMAGE_CASES
-    from .main import UserError
+    from .errors import UserError
 
     if args.damage not in DAMAGE_CASES:
         raise UserError(f"--damage: {DAMAGE_CASE_TEXT}, got {args.damage}")
@@ -73,7 +73,7 @@ def linearize_report(damage: int, eas_kt: float, altitude_ft: float) -> dict:
     import numpy as np
 
     from ..aircraft import KT_TO_FPS, default_actuator_params, linearize, load_gtm, trim
-    from .main import UserError
+    from .errors import UserError
 
     gtm = load_gtm()
     tr = trim(gtm, eas_kt, altitude_ft, damage)
@@ -207,7 +207,7 @@ def default_mat_path(args) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .main import UserError
+    from .errors import UserError
 
     fmt = "json" if args.json else args.format
     if args.output and fmt != "mat":

@@ -44,7 +44,7 @@ def add_parser(subparsers) -> None:
 
 
 def find_sweeps_dir(given: str | None) -> Path:
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
 
     if given:
         d = Path(given)
@@ -60,7 +60,7 @@ def find_sweeps_dir(given: str | None) -> Path:
 
 def run(args) -> int:
     from hafc_jax.cli._sweep import parse_batch_size, parse_sets
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
     from hafc_jax.io import Results, ResultsFileError
     from hafc_jax.plotting import OutputPathError, check_output_dir, save
     from hafc_jax.plotting.sweep_figures import FigureError, figure

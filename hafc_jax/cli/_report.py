@@ -21,7 +21,7 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
     from hafc_jax.explore.report import write_report
     from hafc_jax.io import ResultsFileError
 

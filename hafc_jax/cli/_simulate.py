@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from ..plotting import OutputPathError, check_output
     from ..sweep.budget import BudgetError, check_horizon_overrides, check_simulation
-    from .main import UserError
+    from .errors import UserError
 
     if args.plot is not None:
         try:

@@ -127,7 +127,7 @@ def add_parser(subparsers) -> None:
 
 
 def _usage(p) -> int:
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
 
     raise UserError(
         "name a study: prediction, claims, robust, laws, aircraft or turbulence (hafc study --help)"
@@ -136,7 +136,7 @@ def _usage(p) -> int:
 
 def _check_out(out) -> None:
     """``--out`` can take the study's files (one line and exit 2 where not)."""
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
     from hafc_jax.plotting import OutputPathError, check_output_dir
 
     try:
@@ -159,7 +159,7 @@ def run_prediction(args) -> int:
 
 
 def run_claims(args) -> int:
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
     from hafc_jax.io import ResultsFileError
     from hafc_jax.sweep import claims
 
@@ -181,7 +181,7 @@ def run_claims(args) -> int:
 
 
 def run_robust(args) -> int:
-    from hafc_jax.cli.main import UserError, main
+    from hafc_jax.cli.errors import UserError, main
 
     out = Path(args.results)
     resume = ["--resume"] if out.exists() else []
@@ -202,7 +202,7 @@ def run_robust(args) -> int:
 
 
 def run_laws(args) -> int:
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
     from hafc_jax.studies import laws
 
     cases = tuple(c for c in args.laws.split(",") if c) or tuple(laws.CASES)

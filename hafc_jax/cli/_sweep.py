@@ -74,7 +74,7 @@ def add_parser(subparsers) -> None:
 def parse_sets(items: list[str]) -> dict:
     """``--set KEY=VALUE`` items -> flat config overrides, parsed as the closed loop parses them
     (``closed_loop.parse_overrides``: TOML values, bare words as strings)."""
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
     from hafc_jax.closed_loop import ConfigError, parse_overrides
 
     try:
@@ -133,7 +133,7 @@ def _precheck_counts(path) -> None:
 
 
 def parse_batch_size(raw):
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
 
     if raw is None:
         return None
@@ -149,7 +149,7 @@ def parse_batch_size(raw):
 def _cluster_options(args) -> dict:
     """``--cluster/--block-size/--shard-dir`` -> run_cluster_sweep's keywords ({} without
     --cluster); Dask missing is one line naming the extra to install."""
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
 
     cluster = getattr(args, "cluster", None)
     block_raw, shard_dir = getattr(args, "block_size", None), getattr(args, "shard_dir", None)
@@ -179,7 +179,7 @@ def run(args) -> int:
         from hafc_jax.cli._default_job import run_default_job  # the analysis, figures, summary
 
         return run_default_job(args, run)
-    from hafc_jax.cli.main import UserError
+    from hafc_jax.cli.errors import UserError
     from hafc_jax.io import ResultsFileError, probe_writer
     from hafc_jax.sweep import DEFAULT_OUTPUT, SpecError, budget, default_spec, load_spec, run_sweep
     from hafc_jax.sweep.backend import closed_loop_backend, prepare

@@ -68,7 +68,7 @@ def run(args) -> int:
     from ..sweep.budget import BudgetError, check_writable
     from ..tuning.tuner import check, needs_horizon, objective_map, scenarios_of, tune
     from ._grad import load
-    from .main import UserError
+    from .errors import UserError
 
     spec = load(args)
     from ..closed_loop import ConfigError

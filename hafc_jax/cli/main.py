@@ -13,6 +13,8 @@ import importlib
 import os
 import sys
 
+from hafc_jax.cli.errors import UserError
+
 # Sub-command modules, in the order `hafc --help` lists them.
 COMMANDS = (
     "linearize",
@@ -28,10 +30,6 @@ COMMANDS = (
     "tune",
     "report",
 )
-
-
-class UserError(Exception):
-    """A problem with what the user asked for; printed as one line, exit status 2."""
 
 
 class _Parser(argparse.ArgumentParser):
