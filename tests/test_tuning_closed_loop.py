@@ -210,3 +210,26 @@ def test_spec_needs_the_delay_constraint():
                                                        "max_hf_fraction = 0.3")  # fmt: skip
     with pytest.raises(TuneSpecError, match="constrains min_delay_margin_s"):
         parse_tune_spec(src)
+
+
+def test_hafc_grad_gives_the_closed_loop_margin_the_forward_path_gives(tmp_path, capsys):
+    """``hafc grad`` on a closed-loop spec: the aircraft margin at the tuner's starts equals the
+    forward runs' (``tuner.grid_values``: the NumPy analysis' coupling, not the traced one)."""
+    import json
+
+    from hafc_jax.cli.main import main
+    from hafc_jax.tuning import tuner
+
+    spec = _spec()
+    path = tmp_path / "cl.toml"
+    from pathlib import Path
+
+    base = Path(__file__).resolve().parents[1] / CONFIG
+    path.write_text(SPEC.format(base=base, limit="0.04"))
+    assert main(["grad", str(path), "--json"]) == 0
+    pts = json.loads(capsys.readouterr().out)["points"]
+    assert [set(p["gradient"]) for p in pts] == [{"objective", QUANTITY}] * 2
+    ref = tuner.grid_values(spec, {"gamma": np.array([300.0, 5000.0]), "mu": np.array([0.05] * 2)})
+    got = np.array([p["values"][QUANTITY] for p in pts])
+    np.testing.assert_allclose(got, ref[QUANTITY], rtol=1e-9)
+    assert all(p["gradient"][QUANTITY]["d/dln gamma"] < 0 for p in pts)  # more rate, less margin

@@ -59,9 +59,9 @@ def run(args) -> int:
     import numpy as np
 
     from ..closed_loop import ConfigError
-    from ..tuning import evaluate
+    from ..tuning import closed_loop, evaluate
     from ..tuning.gradient import to_params
-    from ..tuning.tuner import config_of, scan_starts, scenarios_of, start_points
+    from ..tuning.tuner import config_of, run_rows, scan_starts, scenarios_of, start_points
     from .errors import UserError
 
     spec = load(args)
@@ -74,13 +74,19 @@ def run(args) -> int:
     x = scan_starts(spec, scen)[0] if spec.tune.scan else start_points(spec)
     p = np.asarray(to_params(x, spec.coords))
     rows = np.repeat(p, scen.size, 0) if scen else p
+    qs = spec.quantities()
+    traced = closed_loop.traced_quantities(qs)  # the aircraft loop's margin: its couplings
+    over = {**(scen.overrides(len(p)) if scen else {}),
+            **{n: rows[:, i] for i, n in enumerate(spec.names)}}  # fmt: skip
     res = evaluate(
-        cfg, {n: rows[:, i] for i, n in enumerate(spec.names)},
-        coords=dict(zip(spec.names, spec.coords, strict=True)), quantities=spec.quantities(),
+        cfg, {n: over[n] for n in spec.names},
+        coords=dict(zip(spec.names, spec.coords, strict=True)), quantities=traced,
         objective=spec.objective(), mode=spec.tune.mode,
-        base=scen.overrides(len(p)) if scen else None,
+        base={k: v for k, v in over.items() if k not in spec.names} or None,
     )  # fmt: skip
     v, j = np.asarray(res.values), np.asarray(res.jacobian)
+    if traced != qs:  # as the tuner: the margin on the host, its gradient by the chain rule
+        v, j = closed_loop.AircraftMargin(cfg, run_rows(cfg, len(rows), over)).assemble(qs, v, j)
     status = np.asarray(res.metrics.status)
     wrt = [f"d/d{'ln ' if c == 'log' else ''}{n}" for n, c in zip(spec.names, spec.coords,
                                                                strict=True)]  # fmt: skip
@@ -88,9 +94,9 @@ def run(args) -> int:
     def entry(params, st, vals, jac):
         return {
             "params": dict(zip(spec.names, map(float, params), strict=True)), "status": int(st),
-            "values": dict(zip(res.quantities, map(float, vals), strict=True)),
+            "values": dict(zip(qs, map(float, vals), strict=True)),
             "gradient": {q: dict(zip(wrt, map(float, jac[i]), strict=True))
-                         for i, q in enumerate(res.quantities)},
+                         for i, q in enumerate(qs)},
         }  # fmt: skip
 
     if scen:

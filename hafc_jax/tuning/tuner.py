@@ -141,7 +141,7 @@ def normalised_constraints(
     return (np.stack(g, -1) if g else np.zeros(n + (0,))), idx
 
 
-def _rows(cfg, n: int, over: dict | None = None):
+def run_rows(cfg, n: int, over: dict | None = None):
     """``n`` rows of the config's run parameters (``over``: per-row overrides, ``(n,)``), built
     as one batch (not one ``default_params`` per row)."""
     run = default_params(cfg, **(over or {}))
@@ -149,8 +149,8 @@ def _rows(cfg, n: int, over: dict | None = None):
 
 
 def _run_batch(spec: TuneSpec, cfg, n: int, over: dict | None = None):
-    """``_rows`` and their host-side inputs (``closed_loop.inputs``: tables, trims)."""
-    run = _rows(cfg, n, over)
+    """``run_rows`` and their host-side inputs (``closed_loop.inputs``: tables, trims)."""
+    run = run_rows(cfg, n, over)
     tables, vectors, cn = inputs(cfg, run)
     return run, tables, vectors, cn
 
@@ -595,7 +595,7 @@ def _grid_rows(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int) -> dic
         b = min(a + chunk, m)
         idx = np.r_[np.arange(a, b), np.full(chunk - (b - a), b - 1)]
         over = {n: np.asarray(points[n])[idx] for n in names}
-        batch = _rows(cfg, chunk, over)
+        batch = run_rows(cfg, chunk, over)
         met = simulate_batch(cfg, batch).metrics
         sl = slice(0, b - a)
         out["objective"][a:b] = np.asarray(objective_value(obj, met, cfg.duration_s))[sl]
