@@ -64,6 +64,22 @@ HAFC_KILLED_AT_DONE_WRITE = [
 ]
 
 
+def _writable(path, timeout_s=60.0):
+    """``path`` opened ``r+`` once no one writes it: after the client's death the scheduler is
+    idle, but a worker may still be closing the shard of a block it was running (seen once in
+    CI under load: "file is already open for write")."""
+    import time
+
+    t0 = time.monotonic()
+    while True:
+        try:
+            return h5py.File(path, "r+")
+        except OSError:
+            if time.monotonic() - t0 > timeout_s:
+                raise
+            time.sleep(0.5)
+
+
 @pytest.fixture(scope="module")
 def spec():
     return loads_spec(SPEC)
@@ -245,7 +261,7 @@ def test_a_killed_client_resumes_from_its_shards_bitwise_equal(
     # a shard of another spec or other code is refused, and nothing is changed
     before = out.read_bytes()
     for attr in ("code_hash", "spec_hash"):
-        with h5py.File(left[0].path, "r+") as f:
+        with _writable(left[0].path) as f:
             good = f.attrs[attr]
             f.attrs[attr] = "0" * 64
         with pytest.raises(ResultsFileError, match="different (code|sweep spec)") as e:
