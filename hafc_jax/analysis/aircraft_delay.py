@@ -33,11 +33,6 @@ from . import mimo_margins as mm
 REL_STEP = 1e-5  # central differences of F: relative to w and tau; to max(|x|, 1) for g and c
 
 
-def _closed_loop_stable(parts: al.LoopParts) -> np.ndarray:
-    lam = np.linalg.eigvals(al.closed_loop_matrix(parts))
-    return np.max(lam.real, -1) <= am.STABLE_TOL
-
-
 def delay_margin(parts: al.LoopParts, w=mm.W_GRID, chunk: int = am.CHUNK):
     """``(tau (N,), freq (N,))``: the delay margin of one delay on all surfaces (0 where the
     undelayed loop is unstable; ``inf``, freq nan, where no locus crosses the unit circle)."""
@@ -47,7 +42,7 @@ def delay_margin(parts: al.LoopParts, w=mm.W_GRID, chunk: int = am.CHUNK):
         rows = am._rows(parts, slice(a, a + chunk))
         m = rows.Ap.shape[0]
         t, f = mm.common_delay_margin(am._responder(rows, "inputs"), m, w)
-        stable = _closed_loop_stable(rows)
+        stable = am._eigen(rows)[1] <= am.STABLE_TOL  # the growth rate, as analyse's
         tau[a : a + m] = np.where(stable, t, 0.0)
         freq[a : a + m] = np.where(stable, f, np.nan)
     return tau, freq
@@ -75,13 +70,14 @@ def delay_margin_sensitivity(build, g, c, w=mm.W_GRID):
     """``(tau (N,), freq (N,), dtau_dg (N, 3), dtau_dc (N, 3))`` of the loops ``build(g, c)``
     (a function of the couplings (N, 3) each returning ``aircraft_loop.LoopParts``)."""
     g, c = (np.array(x, np.float64) for x in (g, c))
-    tau, freq = delay_margin(build(g, c), w)
+    parts = build(g, c)
+    tau, freq = delay_margin(parts, w)
     n = tau.size
     grads = np.zeros((2, n, 3))  # d tau / d g, d tau / d c
     live = np.flatnonzero(np.isfinite(tau) & (tau > 0))
     if live.size == 0:
         return tau, freq, grads[0], grads[1]
-    sub = am._rows(build(g, c), live)
+    sub = am._rows(parts, live)
     wl, tl = freq[live], tau[live]
     Fw = _central(lambda v: characteristic(sub, v, tl), wl, 1e-12)
     Ft = _central(lambda v: characteristic(sub, wl, v), tl, 1e-12)

@@ -423,13 +423,11 @@ def check_horizon(cfg):
     """``cfg`` if its horizon holds the divergence test's two windows (``closed_loop.
     divergence.diverged``: the doublet's end + 4.5 s), else a one-line ConfigError
     (``--no-check`` and ``verify = 0`` skip the checks that need it)."""
-    from ..closed_loop import ConfigError
-
-    doublet_end = divergence.doublet_end
-    if cfg.duration_s < doublet_end(cfg) + 4.5:
+    doublet_end = divergence.doublet_end(cfg)
+    if cfg.duration_s < doublet_end + 4.5:
         raise ConfigError(
             f"the check by simulation needs duration_s >= doublet end + 4.5 s "
-            f"({doublet_end(cfg) + 4.5:g} s), got {cfg.duration_s:g} s (--no-check and verify = 0"
+            f"({doublet_end + 4.5:g} s), got {cfg.duration_s:g} s (--no-check and verify = 0"
             " skip it)"
         )
     return cfg
