@@ -150,6 +150,44 @@ def test_a_scenario_files_worst_case_map_holds_the_max_over_its_scenarios(browse
     page.close()
 
 
+def test_a_scenario_files_strip_shows_the_chosen_design_points_scenarios(browser, reports):
+    # before a click: the starred best design point; after: the clicked one, every scenario's
+    # value the file's own, the binding (largest pitch ISE, every run ok) ringed
+    src, html = reports["scenario"]
+    page, errors, _ = _ready(browser, html)
+    with h5py.File(src, "r") as f:
+        ise = f["ise"][:, 1]
+        n_s = f["scenario"].shape[0]
+    strip = "() => Bokeh.documents[0].get_model_by_name('strip').data"
+    ring = "() => Bokeh.documents[0].get_model_by_name('strip_binding').data"
+    page.wait_for_function(strip[6:] + ".v.length > 0")
+    star = page.evaluate("() => Bokeh.documents[0].get_model_by_name('star').data")
+    first = page.evaluate(strip)
+    assert first["combination"][0] == star["combination"][0] // n_s * n_s
+    for cell in ((1, 0), (0, 1)):
+        at = page.evaluate(CELL_PX, list(cell))
+        page.mouse.click(at["px"], at["py"])
+        page.locator("div.cell").wait_for(timeout=10_000)
+        c = int(page.locator("div.cell").get_attribute("data-combination"))
+        page.wait_for_function(strip[6:] + f".combination[0] === {c // n_s * n_s}")
+        got = page.evaluate(strip)
+        d = c // n_s
+        assert got["combination"] == list(range(d * n_s, (d + 1) * n_s))
+        np.testing.assert_array_equal(np.array(got["v"], float), ise[d * n_s : (d + 1) * n_s])
+        assert page.evaluate(ring)["x"] == [int(np.argmax(ise[d * n_s : (d + 1) * n_s]))]
+    # another quantity redraws the strip of the same design point
+    page.locator("select").first.select_option("hf_fraction")
+    page.wait_for_function(
+        "() => Bokeh.documents[0].get_model_by_name('strip_figure').title.text"
+        ".startsWith('hf_fraction')"
+    )
+    with h5py.File(src, "r") as f:
+        hf = f["hf_fraction"][d * n_s : (d + 1) * n_s]
+    np.testing.assert_array_equal(np.array(page.evaluate(strip)["v"], float), hf)
+    assert not errors, errors
+    page.close()
+
+
 @pytest.mark.parametrize("cell", [(2, 1), (0, 0), (1, 1)])
 def test_a_clicked_cell_shows_that_combination_with_the_files_values(browser, reports, cell):
     src, html = reports["linear"]

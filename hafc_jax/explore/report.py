@@ -12,6 +12,11 @@ file stores them (else the ``hafc simulate`` command that runs it). The map is r
 browser from the flat per-combination arrays by one JavaScript function (``_MAP_JS``), run when
 the page is ready and on every change, so the page and its first view come from the same code.
 
+Sweeps with scenarios (``[scenarios]``) also offer ``worst:``, ``mean:`` and ``binding:`` maps of
+the main quantities over the design axes, and a strip of the chosen design point (the clicked
+one; the starred best until a cell is clicked): the chosen quantity in each scenario, the
+diverged or untrimmed ones marked, the binding one ringed (``_STRIP_JS``).
+
 Tune files: the search paths over the objective map (where the file has one), the best point,
 the objective and each constrained quantity per iteration with its limit.
 """
@@ -122,6 +127,30 @@ if (T > 0) {
   hsel.data = out;
   for (const f of hfigs) f.title.text = f.title.text.split(":")[0] + ": combination " + c;
 }
+"""
+
+# A scenario file's strip: the chosen quantity in each scenario of the chosen design point.
+_STRIP_JS = r"""
+const S = nscen, F = flat.data;
+let c = -1;
+const i = cells.selected.indices;
+if (i.length) { c = cells.data.combination[i[0]]; strip.tags = [c]; }
+else if (strip.tags.length) { c = strip.tags[0]; }
+else if (star.data.combination.length) { c = star.data.combination[0]; }
+if (c < 0) return;
+const d = Math.floor(c / S);
+const base = metric.value.replace(/^(worst|mean|binding):/, "");
+const x = [], v = [], st = [], col = [], lab = [], comb = [];
+for (let s = 0; s < S; s++) {
+  const k = d * S + s;
+  x.push(s); v.push(F[base][k]); st.push(F.status[k]); comb.push(k); lab.push(slabels[s]);
+  col.push(F.status[k] === 0 ? "#1f77b4" : (F.status[k] === 3 ? "#999999" : "#d62728"));
+}
+strip.data = {x: x, v: v, status: st, color: col, scenario: lab, combination: comb};
+const bk = "binding:" + base, b = (bk in F) ? F[bk][c] : -1;
+ring.data = b >= 0 ? {x: [b], v: [v[b]]} : {x: [], v: []};
+sfig.title.text = base + " per scenario at design point " + d + " (combinations "
+  + (d * S) + "-" + (d * S + S - 1) + ")" + (b >= 0 ? "; ringed: binding, scenario " + b : "");
 """
 
 
@@ -292,6 +321,33 @@ def _history_figures(series: list[str], hsel, T: int) -> list:
     return figs if T > 0 else []
 
 
+def _strip_figure(scenario_labels: list[str]) -> dict:
+    """The per-scenario strip (``_STRIP_JS`` fills it): one point per scenario, its label on
+    the axis, blue where the run is ok, red where it diverged, grey where it did not trim."""
+    from bokeh.models import ColumnDataSource, FixedTicker, HoverTool, Range1d
+    from bokeh.plotting import figure
+
+    n = len(scenario_labels)
+    strip = ColumnDataSource(
+        {"x": [], "v": [], "status": [], "color": [], "scenario": [], "combination": []},
+        name="strip",
+    )
+    ring = ColumnDataSource({"x": [], "v": []}, name="strip_binding")
+    f = figure(width=620, height=300, x_range=Range1d(-0.5, n - 0.5), name="strip_figure",
+               title="per scenario: click a cell", toolbar_location="above",
+               tools="pan,wheel_zoom,reset,save")  # fmt: skip
+    f.xaxis[0].ticker = FixedTicker(ticks=list(range(n)))
+    f.xaxis[0].major_label_overrides = dict(enumerate(scenario_labels))
+    f.xaxis[0].major_label_orientation = 0.9 if n > 4 else 0.0
+    f.xaxis[0].axis_label = "scenario"
+    dots = f.scatter("x", "v", source=strip, size=10, color="color")
+    f.scatter("x", "v", source=ring, size=20, fill_alpha=0, line_color="black", line_width=2)
+    tips = [("scenario", "@scenario"), ("combination", "@combination"), ("status", "@status"),
+            ("value", "@v{%.5g}")]  # fmt: skip
+    f.add_tools(HoverTool(renderers=[dots], tooltips=tips, formatters={"@v": "printf"}))
+    return {"sfig": f, "strip": strip, "ring": ring}
+
+
 def _sweep_layout(path: Path):
     from bokeh.layouts import column, row
     from bokeh.models import ColumnDataSource, CustomJS, Div
@@ -302,7 +358,8 @@ def _sweep_layout(path: Path):
     grid_dims = list(ds["done"].dims)
     labels, axes = _grid_labels(ds, grid_dims)
     flat, names = _flat_arrays(ds, grid_dims, axes)
-    names += _robust_columns(path, flat, names)
+    robust_names = _robust_columns(path, flat, names)
+    names += robust_names
     if not names:
         raise ValueError(f"{path} has no per-combination quantity to draw")
     flat_src = ColumnDataSource(flat, name="flat")
@@ -332,6 +389,18 @@ def _sweep_layout(path: Path):
                   series=series, T=T, times=times.tolist(), hfigs=hfigs),
         code=_CELL_JS,
     ))  # fmt: skip
+    strip = []
+    if robust_names:  # a file with scenarios: the strip of the chosen design point
+        sp = _strip_figure(labels[grid_dims[-1]])
+        strip_js = CustomJS(
+            args=dict(cells=mp["cells"], star=mp["star"], flat=flat_src, metric=ctl["metric"],
+                      nscen=ds.sizes[grid_dims[-1]], slabels=labels[grid_dims[-1]], **sp),
+            code=_STRIP_JS,
+        )  # fmt: skip
+        mp["cells"].selected.js_on_change("indices", strip_js)
+        ctl["metric"].js_on_change("value", strip_js)
+        mp["star"].js_on_change("data", strip_js)
+        strip = [sp["sfig"]]
     done = int(flat["done"].sum())
     omitted = (
         " The file's histories are too many to embed in a small page; `hafc plot FILE --kind "
@@ -345,7 +414,7 @@ def _sweep_layout(path: Path):
                 f"{ds.attrs.get('description', '')}{omitted}</p>")  # fmt: skip
     controls = row(*(ctl[k] for k in ("metric", "xdim", "ydim", "reqfield", "reqlim",
                                       "bestsense", "logcolor")))  # fmt: skip
-    layout = column(title, controls, row(*ctl["slicers"].values()), row(fig, info), *hfigs)
+    layout = column(title, controls, row(*ctl["slicers"].values()), row(fig, info), *strip, *hfigs)
     return layout, redraw
 
 
