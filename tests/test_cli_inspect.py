@@ -87,8 +87,31 @@ def test_the_csv_table_holds_the_files_values(linear_analysed_sweep, tmp_path, c
             assert got == want or (np.isnan(got) and np.isnan(want))
 
 
+def test_the_parquet_table_holds_the_files_values_bitwise(linear_analysed_sweep, tmp_path):
+    # issue 22: a Parquet export of the same table, read back by pyarrow, equal to h5py's values
+    import pyarrow.parquet as pq
+
+    out = tmp_path / "t.parquet"
+    assert main(["inspect", str(linear_analysed_sweep), "--parquet", str(out)]) == 0
+    t = pq.read_table(out)
+    with h5py.File(linear_analysed_sweep, "r") as f:
+        n = f["combination"].shape[0]
+        assert t.num_rows == n
+        np.testing.assert_array_equal(t["combination"].to_numpy(), np.arange(n))
+        np.testing.assert_array_equal(t["gamma"].to_numpy(), f["param_gamma_q"][...])
+        np.testing.assert_array_equal(t["ise:q"].to_numpy(), f["ise"][:, 1])
+        np.testing.assert_array_equal(t["hf_fraction"].to_numpy(), f["hf_fraction"][...])
+        np.testing.assert_array_equal(t["status"].to_numpy(), f["status"][...])
+        np.testing.assert_array_equal(
+            t["plant_delay_margin_s:r"].to_numpy(), f["analysis/plant_delay_margin_s"][:, 2]
+        )
+
+
 def test_table_options_on_a_tune_file_are_refused_not_ignored(tmp_path, capsys):
     write_tune_file(tmp_path / "t.h5")
     assert main(["inspect", str(tmp_path / "t.h5"), "--csv", str(tmp_path / "t.csv")]) == 2
     assert "apply to sweep files" in capsys.readouterr().err
     assert not (tmp_path / "t.csv").exists()
+    assert main(["inspect", str(tmp_path / "t.h5"), "--parquet", str(tmp_path / "t.pq")]) == 2
+    assert "apply to sweep files" in capsys.readouterr().err
+    assert not (tmp_path / "t.pq").exists()

@@ -25,6 +25,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--csv", default=None, metavar="OUT.csv",
                    help="also write every combination's axes, status, metrics and analysis "
                    "as one CSV table (a row a combination)")  # fmt: skip
+    p.add_argument("--parquet", default=None, metavar="OUT.parquet",
+                   help="the same table as Apache Parquet (needs pyarrow: pip install -e "
+                   "'.[parquet]')")  # fmt: skip
     p.add_argument(
         "--weights", default="0,1,0", metavar="WP,WQ,WR",
         help="rank by this weighted sum of the p, q, r ISE (default 0,1,0: pitch)",
@@ -279,8 +282,10 @@ def run(args) -> int:
 
     try:
         if is_tune_file(args.results):
-            if args.csv or args.weights != "0,1,0":
-                raise UserError("--csv and --weights apply to sweep files, not a tune file")
+            if args.csv or args.parquet or args.weights != "0,1,0":
+                raise UserError(
+                    "--csv, --parquet and --weights apply to sweep files, not a tune file"
+                )
             print(tune_summary(args.results))
             return 0
         weights = _weights(args.weights)
@@ -295,6 +300,13 @@ def run(args) -> int:
                 print(f"wrote {write_csv(args.results, args.csv)}")
             except OSError as exc:
                 raise UserError(f"--csv: {' '.join(str(exc).split())}") from None
+        if args.parquet:
+            from hafc_jax.explore.table import write_parquet
+
+            try:
+                print(f"wrote {write_parquet(args.results, args.parquet)}")
+            except (OSError, ImportError) as exc:
+                raise UserError(f"--parquet: {' '.join(str(exc).split())}") from None
     except ResultsFileError as exc:
         raise UserError(str(exc)) from None
     return 0

@@ -1,5 +1,5 @@
-"""A sweep file's per-combination quantities as one flat table (``hafc inspect --csv``, the
-report's data): a row per combination with its grid axes, done, status, every metric and every
+"""A sweep file's per-combination quantities as one flat table (``hafc inspect --csv`` and
+``--parquet``, the report's data): a row per combination with its grid axes, done, status, every metric and every
 analysis field, one column per rate axis where it has one (``ise:q``)."""
 
 from __future__ import annotations
@@ -70,5 +70,25 @@ def write_csv(path: str | Path, out: str | Path) -> Path:
         for row in zip(*cols.values(), strict=True):
             w.writerow([repr(float(v)) if isinstance(v, float | np.floating) else int(v)
                         for v in row])  # fmt: skip
+    tmp.replace(out)
+    return out
+
+
+def write_parquet(path: str | Path, out: str | Path) -> Path:
+    """The table as Apache Parquet (pyarrow; float64 and int64 columns as stored, so every value
+    round-trips exactly; the file's ``units`` and ``long_name`` kept as column metadata where the
+    quantity has them). pyarrow is an optional dependency (``pip install -e ".[parquet]"``)."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise ImportError(
+            'Parquet needs pyarrow: pip install -e ".[parquet]" (or pyarrow); --csv needs nothing'
+        ) from None
+    cols = table(path)
+    out = Path(out)
+    arrays = {k: pa.array(np.asarray(v)) for k, v in cols.items()}
+    tmp = out.with_name(out.name + ".partial")
+    pq.write_table(pa.table(arrays), tmp)
     tmp.replace(out)
     return out
