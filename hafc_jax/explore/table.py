@@ -1,6 +1,6 @@
 """A sweep file's per-combination quantities as one flat table (``hafc inspect --csv`` and
-``--parquet``, the report's data): a row per combination with its grid axes, done, status, every metric and every
-analysis field, one column per rate axis where it has one (``ise:q``)."""
+``--parquet``, the report's data): a row per combination with its grid axes, done, status,
+every metric and every analysis field, one column per rate axis where it has one (``ise:q``)."""
 
 from __future__ import annotations
 
