@@ -2,6 +2,7 @@
 (HDF5 stream, bounds, multipliers, plot) and `hafc grad --json`."""
 
 import json
+import re
 from types import SimpleNamespace
 
 import numpy as np
@@ -110,12 +111,13 @@ def test_a_horizon_too_short_for_the_check_is_refused_before_any_run(
         assert not out.parent.exists()
 
 
-def test_tuner_streams_iterates_respects_bounds_and_plots(linear_spec_path, tmp_path):
+def test_tuner_streams_iterates_respects_bounds_and_plots(linear_spec_path, tmp_path, capsys):
     from hafc_jax.cli.main import main
     from hafc_jax.io.tune_store import read_tune
 
     out = tmp_path / "t.h5"
-    assert main(["tune", str(linear_spec_path), "-o", str(out), "--no-progress"]) == 0
+    assert main(["tune", str(linear_spec_path), "-o", str(out)]) == 0  # with its progress bar
+    bar = capsys.readouterr().err
     d = read_tune(out)
     it = d["iterates"]
     assert it["x"].shape == (4, 2, 2) and it["objective"].shape == (4, 2)
@@ -131,8 +133,42 @@ def test_tuner_streams_iterates_respects_bounds_and_plots(linear_spec_path, tmp_
     best = d["best"]
     J = np.where(feas, it["objective"], np.inf)
     assert best["objective"] == pytest.approx(float(J.min()))
+    # issue 22: the bar ended at another "best" than the result's (the last iterate's best)
+    shown = re.findall(r"best=([^,\]\s]+)", bar)
+    assert shown and shown[-1] == f"{best['objective']:.4g}"
+    shown = [float(b) for b in shown if b[:1].isdigit()]
+    running = np.minimum.accumulate(np.where(feas, it["objective"], np.inf).min(axis=1))
+    assert len(shown) >= 1 and set(shown) <= {float(f"{j:.4g}") for j in running}
     png = tmp_path / "t.png"
     assert main(["plot", str(out), "-o", str(png)]) == 0 and png.stat().st_size > 10_000
+
+
+def test_the_bars_best_is_the_best_yet_under_the_limits_in_use():
+    # issue 22: the bar showed each iterate's own best (here 2e-4 after 1e-4 was found), and
+    # after a raised limit it kept iterates the raise made infeasible
+    from hafc_jax.tuning.tuner import _best_yet
+
+    spec = parse_tune_spec(LINEAR_SPEC.format(base="configs/linear_damaged_wing.toml"))
+
+    def row(j, dm):  # one start: J and the predicted delay margin
+        return {"feasible": np.array([dm >= 0.05]), "quantities": np.array([[j, dm]]),
+                "status": np.array([0]), "objective": np.array([j]),
+                "params": np.array([[100.0, 0.0]])}  # fmt: skip
+
+    rows = [row(3e-4, 0.06), row(1e-4, 0.051), row(2e-4, 0.06)]
+    assert _best_yet(spec, rows, {"min_delay_margin_s": 0.05}) == 1e-4
+    assert _best_yet(spec, rows, {"min_delay_margin_s": 0.0525}) == 2e-4  # 1e-4's 51 ms fails
+    assert _best_yet(spec, rows, {"min_delay_margin_s": 0.07}) == np.inf
+
+
+def test_the_bars_last_words_name_the_answer_and_a_limit_verification_moved():
+    from hafc_jax.tuning.tuner import _final_postfix
+
+    spec = {"min_delay_margin_s": 0.05, "max_hf_fraction": 0.2}
+    moved = _final_postfix({"objective": 1.13e-4}, {**spec, "min_delay_margin_s": 0.0525}, spec)
+    assert moved == {"best": "0.000113",
+                     "min_delay_margin_s": "0.0525 in use (the spec's 0.05)"}  # fmt: skip
+    assert _final_postfix(None, spec, spec) == {"best": "none feasible"}
 
 
 def test_hafc_grad_json(linear_spec_path, capsys):

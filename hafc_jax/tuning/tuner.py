@@ -294,7 +294,7 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
             store.append(row)
         bar.update(1)
         best_j = np.min(np.where(feasible, J, np.inf))
-        bar.set_postfix(best=f"{best_j:.4g}", feasible=int(feasible.sum()))
+        bar.set_postfix(best=f"{_best_yet(spec, rows, limits):.4g}", feasible=int(feasible.sum()))
         if best_j < best_so_far * (1.0 - t.tol):
             best_so_far, since = best_j, 0
         elif np.isfinite(best_so_far):  # counted once there is a feasible point
@@ -339,7 +339,6 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
             x, st = _sqp(t, evaluate, record, x, lo, width, its, st, n_con=n_con)
         else:
             x = _optax(spec, evaluate, record, x, lo, hi, width, its, n_con)
-    bar.close()
     hist = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
     passed = [r for r in rounds if r["stable"]]
     if rounds and not rounds[-1]["stable"] and passed:
@@ -348,6 +347,8 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         best = dict(passed[-1]["best"])
     else:
         best = best_feasible(spec, hist, limits)
+    bar.set_postfix(_final_postfix(best, limits, dict(t.constraints)))  # what the result says
+    bar.close()
     if best is not None and rounds:
         best["verified_stable_at_min_delay"] = any(r["params"] == best["params"] for r in passed)
     if best is not None and scen:
@@ -524,6 +525,24 @@ def _keep_rows(ok, new, old, n: int):
         return a
 
     return jax.tree_util.tree_map(pick, new, old)
+
+
+def _best_yet(spec: TuneSpec, rows: list[dict], limits: dict) -> float:
+    """The progress bar's ``best``: the lowest J so far among the ok iterates feasible under the
+    limits in use (as ``best_feasible`` picks the answer), inf before one is."""
+    keys = ("feasible", "quantities", "status", "objective", "params")
+    best = best_feasible(spec, {k: np.stack([r[k] for r in rows]) for k in keys}, limits)
+    return np.inf if best is None else best["objective"]
+
+
+def _final_postfix(best: dict | None, limits: dict, spec_limits: dict) -> dict:
+    """The bar's last words: the answer's J (the one the result prints) and every limit that
+    verification moved from the spec's."""
+    out = {"best": "none feasible" if best is None else f"{best['objective']:.4g}"}
+    for k, v in limits.items():
+        if v != spec_limits.get(k):
+            out[k] = f"{v:.4g} in use (the spec's {spec_limits.get(k):g})"
+    return out
 
 
 def best_feasible(spec: TuneSpec, hist: dict, limits: dict | None = None) -> dict | None:
