@@ -267,6 +267,21 @@ def test_the_tune_report_draws_its_paths(browser, reports):
     drawn = page.evaluate("""() => Bokeh.documents[0]
         .get_model_by_name('constraint:min_delay_margin_s').renderers[0].data_source.data.y""")
     np.testing.assert_array_equal(np.array(drawn, float), q)
+    # issue 22: ln Gamma was drawn on a linear axis, J had no units; the iterates infeasible
+    # under the limit in use (0.0525: all but iteration 5, margin 0.040 + 0.003 t) are rings
+    paths = page.evaluate("""() => {
+        const m = Bokeh.documents[0].get_model_by_name('paths');
+        return {xtype: m.x_scale.type, xlabel: m.below[0].axis_label,
+                ylabel: Bokeh.documents[0].get_model_by_name('objective').left[0].axis_label};
+    }""")
+    assert paths["xtype"] == "LogScale" and paths["xlabel"] == "Γ"
+    assert "(rad/s)^2 s" in paths["ylabel"]
+    with h5py.File(reports["tune"][0], "r") as f:
+        x0 = f["iterates/x"][:, 0, 0]
+    it0 = page.evaluate("""() => Bokeh.documents[0].get_model_by_name('iterates:0')
+        .data_source.data""")
+    np.testing.assert_allclose(np.array(it0["x"], float), np.exp(x0), rtol=1e-15)
+    assert list(it0["feasible"]) == [0, 0, 0, 0, 0, 1]
     assert not errors, errors
     page.close()
 

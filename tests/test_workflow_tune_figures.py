@@ -53,3 +53,23 @@ def test_the_tune_figure_draws_the_limit_in_use_on_log_axes(tmp_path, capsys):
         x0 = f["iterates/x"][0, 0]
     xs = [ln.get_xdata() for ln in paths.lines if len(ln.get_xdata()) > 2]
     np.testing.assert_allclose(xs[0][0], np.exp(x0[0]))
+
+
+def test_iterates_infeasible_under_the_limit_in_use_are_marked_with_or_without_a_map(tmp_path):
+    # issue 22: the star sat above lower-J iterates that looked feasible (the raised limit made
+    # them infeasible), and without `map` the paths panel had neither map nor boundary nor hint
+    from hafc_jax.io.tune_store import read_tune
+    from hafc_jax.plotting.tuning import tune_figure
+
+    path = tmp_path / "tune.h5"
+    write_tune_file(path)  # the margin is 0.040 + 0.003 t at iteration t = 0..5, two starts
+    with h5py.File(path, "a") as f:
+        f.attrs["verify"] = json.dumps(VERIFY)  # 0.0525 in use: only t = 5 is feasible
+        del f["map"]
+    fig = tune_figure(read_tune(path))
+    j_ax, paths = fig.axes[0], fig.axes[2]
+    (rings,) = [ln for ln in j_ax.lines if ln.get_label() == "infeasible (limits in use)"]
+    assert sorted(rings.get_xdata().tolist()) == sorted([0, 1, 2, 3, 4] * 2)
+    hollow = [ln for ln in paths.lines if ln.get_marker() == "o" and ln.get_mfc() == "none"]
+    assert sum(len(ln.get_xdata()) for ln in hollow) == 10
+    assert "map = n" in paths.get_title()

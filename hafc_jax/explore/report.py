@@ -465,60 +465,89 @@ def _tune_layout(path: Path):
     from bokeh.models import ColorBar, ColumnDataSource, Div, HoverTool, LinearColorMapper, Span
     from bokeh.plotting import figure
 
+    from hafc_jax.plotting._common import symbol
+    from hafc_jax.tuning.spec import feasible_under, predictor_of
+
     from .dataset import open_tune
 
     ds = open_tune(path)
     names = [str(x) for x in ds["parameter"].values]
+    coords = json.loads(ds.attrs["coords"]) if "coords" in ds.attrs else ["lin"] * len(names)
     best = json.loads(ds.attrs["best"]) if "best" in ds.attrs else None
+    limits = json.loads(ds.attrs["limits"])
+    used = (json.loads(ds.attrs.get("verify", "{}")) or {}).get("limits", {})
+    qn = [str(q) for q in ds["quantity"].values]
+    in_use = {**dict(zip([str(c) for c in ds["constraint"].values], limits, strict=False)),
+              **used}  # fmt: skip
+    feasible = feasible_under(ds["quantities"].values, ds["status"].values, qn, in_use,
+                              predictor_of(qn))  # fmt: skip
     figs = []
     if len(names) >= 2:
+        # a log coordinate is drawn as the parameter itself on a log axis (exp of ln p)
+        shown = [np.exp if c == "log" else np.asarray for c in coords[:2]]
         m = figure(
-            width=560,
-            height=480,
-            title="search paths (start: square; best: star)",
-            x_axis_label=names[0],
-            y_axis_label=names[1],
-            name="paths",
-        )
+            width=560, height=480, name="paths",
+            title="search paths (start: square; best: star; rings: infeasible)"
+            + ("" if "map_objective" in ds else "; [tune] map = n draws the objective map"),
+            x_axis_label=symbol(names[0]), y_axis_label=symbol(names[1]),
+            x_axis_type="log" if coords[0] == "log" else "linear",
+            y_axis_type="log" if coords[1] == "log" else "linear",
+        )  # fmt: skip
         if "map_objective" in ds:
-            z = np.log10(np.maximum(ds["map_objective"].values, 1e-300)).T
+            z = np.log10(np.maximum(ds["map_objective"].values, 1e-300))
             xs, ys = ds["map_x"].values, ds["map_y"].values
             mapper = LinearColorMapper(
                 palette=PALETTE, low=float(np.nanmin(z)), high=float(np.nanmax(z))
             )
-            dx, dy = xs[-1] - xs[0], ys[-1] - ys[0]
-            m.image(image=[z], x=xs[0], y=ys[0], dw=dx, dh=dy, color_mapper=mapper)
-            m.add_layout(ColorBar(color_mapper=mapper, title="log10 J"), "right")
+            ex, ey = _cell_edges(xs), _cell_edges(ys)  # cells, so that a log axis maps them
+            X, Y = np.meshgrid(np.arange(len(xs)), np.arange(len(ys)), indexing="ij")
+            cells = ColumnDataSource({
+                "left": shown[0](ex[X.ravel()]), "right": shown[0](ex[X.ravel() + 1]),
+                "bottom": shown[1](ey[Y.ravel()]), "top": shown[1](ey[Y.ravel() + 1]),
+                "z": z.ravel(),
+            }, name="map_cells")  # fmt: skip
+            m.quad(left="left", right="right", bottom="bottom", top="top", source=cells,
+                   fill_color={"field": "z", "transform": mapper}, line_color=None)  # fmt: skip
+            m.add_layout(ColorBar(color_mapper=mapper, title="log10 J, J in (rad/s)^2 s"),
+                         "right")  # fmt: skip
             if "map_feasible" in ds:
                 feas = ds["map_feasible"].values.T.astype(float)
-                m.contour(xs, ys, feas, levels=[0.5], line_color="white", line_width=2)
+                m.contour(shown[0](xs), shown[1](ys), feas, levels=[0.5], line_color="white",
+                          line_width=2)  # fmt: skip
         x = ds["x"].values
         for k in range(ds.sizes["start"]):
+            f = feasible[:, k]
             src = ColumnDataSource(
                 {
-                    "x": x[:, k, 0],
-                    "y": x[:, k, 1],
+                    "x": shown[0](x[:, k, 0]),
+                    "y": shown[1](x[:, k, 1]),
                     "iteration": np.arange(ds.sizes["iteration"]),
                     "objective": ds["objective"].values[:, k],
+                    "feasible": f.astype(np.int32),
+                    "fill": np.where(f, "orange", "rgba(0,0,0,0)"),
                 }
             )
             m.line("x", "y", source=src, color="white" if "map_objective" in ds else "black")
-            r = m.scatter("x", "y", source=src, size=5, color="orange")
+            r = m.scatter("x", "y", source=src, size=6, fill_color="fill", line_color="orange",
+                          name=f"iterates:{k}")  # fmt: skip
             m.add_tools(
                 HoverTool(
                     renderers=[r],
                     tooltips=[
                         ("start", str(k)),
                         ("iteration", "@iteration"),
-                        ("J", "@objective{%.5g}"),
+                        ("J, (rad/s)^2 s", "@objective{%.5g}"),
+                        ("feasible", "@feasible"),
                     ],
                     formatters={"@objective": "printf"},
                 )
             )
-            m.scatter([x[0, k, 0]], [x[0, k, 1]], marker="square", size=9, color="orange")
+            m.scatter(shown[0](x[:1, k, 0]), shown[1](x[:1, k, 1]), marker="square", size=9,
+                      color="orange")  # fmt: skip
         if best:
             bx = x[best["iteration"], best["start"]]
-            m.scatter([bx[0]], [bx[1]], marker="star", size=22, color="red")
+            m.scatter([shown[0](bx[0])], [shown[1](bx[1])], marker="star", size=22,
+                      color="red", name="best")  # fmt: skip
         figs.append(m)
     side = []
     it = np.arange(ds.sizes["iteration"])
@@ -528,16 +557,14 @@ def _tune_layout(path: Path):
         title="objective per iteration",
         y_axis_type="log",
         x_axis_label="iteration",
+        y_axis_label="J, (rad/s)^2 s",
         name="objective",
     )
     for k in range(ds.sizes["start"]):
         j.line(it, ds["objective"].values[:, k])
     side.append(j)
-    limits = json.loads(ds.attrs["limits"])
     from hafc_jax.tuning.spec import CONSTRAINTS
 
-    qn = list(ds["quantity"].values)
-    used = (json.loads(ds.attrs.get("verify", "{}")) or {}).get("limits", {})
     for cname, lim in zip(ds["constraint"].values, limits, strict=False):
         q = CONSTRAINTS.get(str(cname), (str(cname),))[0]  # the constrained quantity
         if q not in qn:
@@ -565,6 +592,15 @@ def _tune_layout(path: Path):
         text += f"; J = {best.get('objective', float('nan')):.5g}"
     text += "</p>"
     return column(Div(text=text), row(*figs, column(*side))), None
+
+
+def _cell_edges(centres) -> np.ndarray:
+    """The edges of cells centred on ``centres`` (midpoints; the ends extended by half a step)."""
+    c = np.asarray(centres, np.float64)
+    if len(c) == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = (c[1:] + c[:-1]) / 2
+    return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
 
 
 def write_report(path: str | Path, out: str | Path | None = None) -> Path:

@@ -39,14 +39,21 @@ def tune_figure(data: dict, title: str = "") -> Figure:
         ax.semilogy(np.arange(T), J[:, k], marker=".", label=f"start {k}")
         bad = it["status"][:, k] != 0
         ax.semilogy(np.arange(T)[bad], J[bad, k], "kx")
+    from ..tuning.spec import constraint_quantity, feasible_under, predictor_of
+
+    predictor = predictor_of(qs)
+    in_use = {**dict(zip(cons, limits, strict=True)),
+              **(data.get("verify") or {}).get("limits", {})}  # fmt: skip
+    feasible = feasible_under(it["quantities"], it["status"], qs, in_use, predictor)
+    its = np.broadcast_to(np.arange(T)[:, None], J.shape)
+    if (~feasible).any():  # under the limits in use: the star is the best of the others
+        ax.semilogy(its[~feasible], J[~feasible], "o", mfc="none", mec="0.45", ms=7,
+                    label="infeasible (limits in use)")  # fmt: skip
     best = data.get("best")
     if best:
         ax.semilogy([best["iteration"]], [best["objective"]], "r*", ms=12, label="best feasible")
     ax.set_ylabel("objective J, (rad/s)$^2$ s")
     ax.legend(fontsize=7)
-    from ..tuning.spec import constraint_quantity, predictor_of
-
-    predictor = predictor_of(qs)
     for c, (name, lim) in enumerate(zip(cons, limits, strict=True)):
         q = constraint_quantity(name, predictor)[0]
         a = fig.add_subplot(gs[1 + c, 0], sharex=ax)
@@ -78,8 +85,12 @@ def tune_figure(data: dict, title: str = "") -> Figure:
                 m.contour(mx, my, infeasible.T, levels=[0.5], colors="w", linewidths=1)
         x = it["x"]
         for k in range(N):
-            m.plot(sx(x[:, k, 0]), sy(x[:, k, 1]), "-o", ms=3, color="w" if has_map else None,
-                   lw=1)  # fmt: skip
+            line = m.plot(sx(x[:, k, 0]), sy(x[:, k, 1]), "-", color="w" if has_map else None,
+                          lw=1)[0]  # fmt: skip
+            f = feasible[:, k]
+            m.plot(sx(x[f, k, 0]), sy(x[f, k, 1]), "o", ms=4, color=line.get_color())
+            m.plot(sx(x[~f, k, 0]), sy(x[~f, k, 1]), "o", ms=5, mfc="none",
+                   mec=line.get_color())  # fmt: skip
             m.plot(sx(x[0, k, 0]), sy(x[0, k, 1]), "s", color="orange")
         if best:
             bx = x[best["iteration"], best["start"]]
@@ -90,7 +101,9 @@ def tune_figure(data: dict, title: str = "") -> Figure:
             m.set_yscale("log")
         m.set_xlabel(_coord_label(names[0], coords[0]))
         m.set_ylabel(_coord_label(names[1], coords[1]))
-        m.set_title("paths over the objective map (hatched: infeasible)" if has_map else "paths")
+        m.set_title("paths over the objective map (hatched: infeasible)" if has_map
+                    else "paths (dots: feasible, rings: infeasible)\n[tune] map = n draws the "
+                    "objective map and its feasible edge", fontsize=9)  # fmt: skip
     if per_scenario:
         _scenario_panel(fig.add_subplot(gs[-1, :]), per_scenario, cons, limits, data)
     if title:

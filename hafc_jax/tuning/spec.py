@@ -120,6 +120,22 @@ CLOSED_LOOP_FIXED = (
 )  # fmt: skip
 
 
+def feasible_under(quantities, status, names: list[str], limits: dict, predictor: str = "paper"):
+    """Which iterates are feasible under ``limits`` (name -> limit; the ones in use after
+    verification): status ok and every constraint met. ``quantities`` ``(..., k)`` in the
+    order of ``names`` (a tune file's ``quantities``); NumPy, for the figures and the report."""
+    import numpy as np
+
+    ok = np.asarray(status) == 0
+    q = np.asarray(quantities, np.float64)
+    for name, lim in limits.items():
+        quantity, sense = constraint_quantity(name, predictor)
+        v = q[..., list(names).index(quantity)]
+        with np.errstate(invalid="ignore"):
+            ok = ok & ((v >= lim) if sense == "min" else (v <= lim))
+    return ok
+
+
 def constraint_quantity(name: str, predictor: str = "paper") -> tuple[str, str]:
     """``(quantity, sense)`` of the constraint ``name`` under ``predictor``."""
     q, sense = CONSTRAINTS[name]
