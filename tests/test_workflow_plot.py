@@ -174,8 +174,10 @@ def test_main_job_pipeline_and_its_best(analysed, capsys):
     assert run_default_job(args, run, curves, grid, delay_margin_s=required) == 0
     text = capsys.readouterr().out
     p = paths(out)
-    for key in ("map", "curves", "time", "ise", "hf", "delay", "summary"):
+    for key in ("map", "curves", "time", "ise", "hf", "delay", "summary", "report"):
         assert p[key].is_file(), key
+    page = p["report"].read_text()  # the map's report: self-contained (no script fetched)
+    assert "<script src=" not in page and "Bokeh" in page and "main.h5" in page
     with h5py.File(p["map"], "r") as f:
         assert "analysis" in f and not any(k.startswith("history_") for k in f)
         ise, st = f["ise"][:, 1], f["status"][...]
