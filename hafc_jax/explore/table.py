@@ -75,9 +75,10 @@ def write_csv(path: str | Path, out: str | Path) -> Path:
 
 
 def write_parquet(path: str | Path, out: str | Path) -> Path:
-    """The table as Apache Parquet (pyarrow; float64 and int64 columns as stored, so every value
-    round-trips exactly; the file's ``units`` and ``long_name`` kept as column metadata where the
-    quantity has them). pyarrow is an optional dependency (``pip install -e ".[parquet]"``)."""
+    """The table as Apache Parquet (pyarrow): the columns of ``table`` with their dtypes (the
+    quantities, ``status`` among them, are float64 as in the CSV and the report; ``combination``
+    and ``done`` integers), so every value round-trips exactly. pyarrow is an optional
+    dependency (``pip install -e ".[parquet]"``)."""
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
