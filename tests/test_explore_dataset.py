@@ -124,6 +124,9 @@ def test_dimensions_coordinates_and_units(files):
     np.testing.assert_array_equal(ds["r"].values, [0.0, 0.0, 1e4])
     assert list(ds["rate"].values) == ["p", "q", "r"]
     assert ds["history_omega"].attrs["units"] == "rad/s"
+    # issue 22: the metrics and run parameters carry units and long names (CF attributes)
+    assert ds["ise"].attrs["units"] == "(rad/s)^2 s" and "squared" in ds["ise"].attrs["long_name"]
+    assert ds["hf_fraction"].attrs["units"] == "1"
     assert ds["done"].dtype == bool
     assert ds.attrs["name"] == "io"
     lin = hafc_jax.open_sweep(files["linear"])
@@ -131,7 +134,17 @@ def test_dimensions_coordinates_and_units(files):
     dm = lin["plant_delay_margin_s"]
     assert dm.dims == ("gamma", "mu", "rate") and dm.attrs["long_name"].startswith("delay margin")
     assert lin["analysis_gamma"].dims == ("gamma", "mu", "rate")  # the analysis' own copy
+    assert lin["param_gamma_q"].attrs["long_name"] == "direct learning rate (q axis)"
+    assert lin["param_delay_s"].attrs["units"] == "s"
     assert not hafc_jax.open_sweep(files["full"], histories=False).keys() & {"history_omega"}
+
+
+def test_every_metric_is_labelled_once_in_the_registry():
+    from hafc_jax.closed_loop import Metrics
+    from hafc_jax.parameters import METRICS
+
+    assert set(METRICS) == set(Metrics._fields)
+    assert all(units and text for units, text in METRICS.values())
 
 
 def test_lazy_selections_equal_the_loaded_values(files):

@@ -42,6 +42,10 @@ def test_table_and_heatmap_of_the_difference(files, capsys):
     assert main(["compare", str(f["a"]), str(f["b"]), "-o", str(png)]) == 0
     text = capsys.readouterr().out
     assert png.is_file() and "6 combinations done in both" in text and "ise:q" in text
+    # issue 22: the table gave no units
+    (ise_row,) = [ln for ln in text.splitlines() if ln.startswith("ise:q ")]
+    assert ise_row.endswith("  [(rad/s)^2 s]") and "gamma=" in ise_row
+    assert "[units of A, B, B-A]" in text.splitlines()[2]
     with h5py.File(f["a"], "r") as ha, h5py.File(f["b"], "r") as hb:
         ia, ib = ha["ise"][:, 1], hb["ise"][:, 1]
         hfa, hfb = ha["hf_fraction"][...], hb["hf_fraction"][...]

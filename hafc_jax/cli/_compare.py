@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hafc_jax.parameters import METRICS
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
@@ -154,9 +156,12 @@ def format_table(rows, counts, name_a: str, name_b: str, coords=None) -> str:
     lines = [head, "(max rel: |B - A| / max(|A|, |B|); 'at': the combination of each maximum, "
                    "with its grid coordinates)",
              f"{'metric':<28} {'mean A':>11} {'mean B':>11} {'max |B-A|':>11} {'at':>6} "
-             f"{'max rel':>9} {'at':>6}  (coordinates of the max rel)"]  # fmt: skip
+             f"{'max rel':>9} {'at':>6}  (coordinates of the max rel)"
+             "  [units of A, B, B-A]"]  # fmt: skip
     for r in rows:
         where = coords(r["at_rel"]) if coords else ""
+        units = METRICS.get(r["metric"].partition(":")[0], ("",))[0]  # rel is dimensionless
+        where += f"  [{units}]" if units else ""
         lines.append(
             f"{r['metric']:<28} {r['mean_a']:>11.4g} {r['mean_b']:>11.4g} "
             f"{r['max_abs_diff']:>11.3g} {r['at_abs']:>6} {r['max_rel_diff']:>9.2g} "

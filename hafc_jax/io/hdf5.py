@@ -20,7 +20,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..parameters import AXIS_GROUPS, GROUP_OF
+from ..parameters import AXIS_GROUPS, FIELDS, GROUP_OF, METRICS
 from .lock import LockedError, WriterLock, live_writer, read_holder
 from .superblock import SuperblockError, clear_status_flags, read_superblock
 
@@ -239,6 +239,7 @@ def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size:
             base = fl.name.removeprefix(HISTORY_PREFIX)
             if base in _UNITS and fl.name.startswith(HISTORY_PREFIX):
                 ds.attrs["units"] = _UNITS[base]
+            _label(ds, fl.name)
             _gradient_attrs(ds, fl.name, attrs)
             if layout.preallocate:
                 _preallocate(ds, _fill(fl.dtype))
@@ -273,6 +274,18 @@ def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size:
 # [output] gradients (hafc_jax/sweep/gradients.py): the objective and dJ/dln(p) datasets
 OBJECTIVE_DATASET = "objective"
 GRADIENT_PREFIX = "dobjective_dln_"
+
+
+def _label(ds, name: str) -> None:
+    """``units`` and ``long_name`` of a metric (``parameters.METRICS``) or a run parameter's
+    column (``param_<field>``: the registry's unit and label) where the registry has them."""
+    field = FIELDS.get(name.removeprefix(PARAM_PREFIX)) if name.startswith(PARAM_PREFIX) else None
+    if name in METRICS:
+        ds.attrs["units"], ds.attrs["long_name"] = METRICS[name]
+    elif field is not None:
+        if field.unit:  # the registry leaves it empty where no unit is stated (the rates)
+            ds.attrs["units"] = field.unit
+        ds.attrs["long_name"] = field.label
 
 
 def _gradient_attrs(ds, name: str, attrs: Mapping[str, object]) -> None:
