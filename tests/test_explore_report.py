@@ -75,8 +75,10 @@ def reports(tmp_path_factory, linear_analysed_sweep):
     return out
 
 
-def _open(browser, html):
+def _open(browser, html, asked=None):
     page = browser.new_page(viewport={"width": 1300, "height": 1400})
+    if asked is not None:
+        page.on("request", lambda r: asked.append(r.url))
     errors = []
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     page.on("pageerror", lambda e: errors.append(str(e)))
@@ -85,9 +87,10 @@ def _open(browser, html):
     return page, errors, t0
 
 
-def _ready(browser, html):
-    """A fresh page of the report, once its script has drawn the map."""
-    page, errors, t0 = _open(browser, html)
+def _ready(browser, html, asked=None):
+    """A fresh page of the report, once its script has drawn the map (``asked``: a list that
+    gets the URL of every request the page makes)."""
+    page, errors, t0 = _open(browser, html, asked)
     page.wait_for_function(READY, timeout=30_000)
     return page, errors, t0
 
@@ -104,12 +107,14 @@ def _cell_values(page):
 
 def test_the_page_loads_and_draws_the_map_with_no_console_error(browser, reports):
     for name in ("linear", "fake"):
-        page, errors, t0 = _ready(browser, reports[name][1])
+        asked = []  # every request the page makes: the page alone (no network, no CDN)
+        page, errors, t0 = _ready(browser, reports[name][1], asked)
         print(f"{name}: ready in {time.perf_counter() - t0:.2f} s")  # informative only
         img = _map_pixels(page)
         colours = np.unique((img * 255).astype(np.uint8).reshape(-1, 3), axis=0)
         assert len(colours) >= 4, f"{name}: the map's frame is blank ({len(colours)} colours)"
         assert not errors, errors
+        assert asked == [reports[name][1].as_uri()], asked
         page.close()
 
 
@@ -224,6 +229,18 @@ def test_a_clicked_cell_shows_that_combination_with_the_files_values(browser, re
         hsel = page.evaluate("() => Bokeh.documents[0].get_model_by_name('hsel').data")
         q = np.array(hsel["omega:q"], float)
         np.testing.assert_array_equal(q, f["history_omega"][c, : len(q), 1])
+        # and its commands and selected weights (issue 22: rates and commands, surfaces, weights)
+        np.testing.assert_array_equal(np.array(hsel["command:q"], float),
+                                      f["history_command"][c, : len(q), 1])  # fmt: skip
+        np.testing.assert_array_equal(np.array(hsel["weights_direct_selected:W[q,q]"], float),
+                                      f["history_weights_direct_selected"][c, : len(q), 0])  # fmt: skip
+        # the command that reruns it: the base config and the combination's own values
+        cmd = shown.locator("code").inner_text()
+        assert cmd.startswith("hafc simulate ") and "--set" in cmd
+        sets = dict(a.split("=", 1) for a in cmd.split(" --set ")[1:])
+        assert set(sets) == {"gamma", "mu"}  # the grid's axes (groups: all three rates)
+        for k, v in sets.items():
+            assert float(v) == f[f"param_{k}_q"][c] == f[f"param_{k}_p"][c], k
     assert not errors, errors
     page.close()
 
@@ -293,16 +310,16 @@ def test_a_large_sweeps_histories_are_thinned_or_left_out_to_keep_the_page_small
     from hafc_jax.explore import report
     from hafc_jax.explore.dataset import open_sweep
 
-    src, _ = reports["fake"]  # 24 combinations, 4 saved samples, rates and surfaces
+    src, _ = reports["fake"]  # 24 combinations, 4 saved samples, rates, surfaces, 2 weights
     ds = open_sweep(src)
     cols, t = report._histories(ds, 24)
-    assert len(t) == 4 and sum(v.size for v in cols.values()) == 24 * 4 * 6
+    assert len(t) == 4 and sum(v.size for v in cols.values()) == 24 * 4 * 8
     monkeypatch.setattr(report, "MIN_HISTORY_SAMPLES", 2)
-    monkeypatch.setattr(report, "MAX_HISTORY_VALUES", 24 * 6 * 2)  # room for 2 samples a run
+    monkeypatch.setattr(report, "MAX_HISTORY_VALUES", 24 * 8 * 2)  # room for 2 samples a run
     cols, t = report._histories(ds, 24)
     assert len(t) == 2 and sum(v.size for v in cols.values()) <= report.MAX_HISTORY_VALUES
     q_file = ds["history_omega"].sel(rate="q").values.reshape(24, 4)
     np.testing.assert_array_equal(cols["omega:q"].reshape(24, 2), q_file[:, ::2])
-    monkeypatch.setattr(report, "MAX_HISTORY_VALUES", 24 * 6)  # not even 2 samples: none
+    monkeypatch.setattr(report, "MAX_HISTORY_VALUES", 24 * 8)  # not even 2 samples: none
     cols, t = report._histories(ds, 24)
     assert cols == {} and len(t) == 0

@@ -28,6 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
+from hafc_jax.io.hdf5 import (
+    RATE_LABELS,
+    SURFACE_LABELS,
+    WEIGHT_DIRECT_LABELS,
+    WEIGHT_INDIRECT_LABELS,
+)
 from hafc_jax.sweep.spec import DEFAULT_DELAY_MARGIN_S  # the requirement's first limit
 
 from .table import table_of
@@ -294,8 +300,15 @@ def _map_figure(first: str) -> dict:
     return {"fig": fig, "cells": cells, "star": star, "mapper": mapper, "colorbar": colorbar}
 
 
-_HISTORY_PANELS = (("rates, rad/s", ("omega", "omega_ref")), ("surfaces, rad", ("surfaces",)))
+_HISTORY_PANELS = (
+    ("rates (solid), references (dashed) and commands (dotted), rad/s",
+     ("omega", "omega_ref", "command")),
+    ("surfaces, rad", ("surfaces",)),
+    ("selected adaptive weights (direct solid, indirect dashed), 1",
+     ("weights_direct_selected", "weights_indirect_selected")),
+)  # fmt: skip
 _COLOURS = ("#1f77b4", "#d62728", "#2ca02c")
+_DASH = {"omega_ref": "dashed", "command": "dotted", "weights_indirect_selected": "dashed"}
 
 
 def _history_figures(series: list[str], hsel, T: int) -> list:
@@ -308,12 +321,11 @@ def _history_figures(series: list[str], hsel, T: int) -> list:
         if not mine:
             continue
         f = figure(width=620, height=240, title=f"{title}: click a cell", x_axis_label="time, s",
-                   y_axis_label=title.split(", ")[1], name=f"history:{fields[0]}")  # fmt: skip
+                   y_axis_label=title.rsplit(", ", 1)[1], name=f"history:{fields[0]}")  # fmt: skip
         for k in mine:
-            col = _COLOURS[
-                ["p", "q", "r", "aileron", "elevator", "rudder"].index(k.split(":")[1]) % 3
-            ]
-            dash = "dashed" if k.startswith("omega_ref") else "solid"
+            field, _, comp = k.partition(":")
+            col = _COLOURS[_HISTORY_COMPONENTS[field][1].index(comp) % 3]
+            dash = _DASH.get(field, "solid")
             f.line("t", k, source=hsel, color=col, legend_label=k, line_dash=dash)
         f.legend.click_policy = "hide"
         f.legend.label_text_font_size = "8pt"
@@ -428,15 +440,18 @@ def _simulate_command(ds) -> str:
 
 
 def _histories(ds, n: int) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """The rate, reference and surface histories as columns of length n*T (combination-major)
+    """The rate, reference, command, surface and selected-weight histories (those the file
+    stores) as columns of length n*T (combination-major)
     and their times (T,): thinned to at most MAX_HISTORY_SAMPLES samples, and further so that
     the page holds at most MAX_HISTORY_VALUES numbers (a large sweep's page stays small); none
     where even MIN_HISTORY_SAMPLES would not fit (the page then gives the command instead)."""
-    fields = [f for f in ("omega", "omega_ref", "surfaces") if f"history_{f}" in ds]
+    fields = [f for f, (dim, _) in _HISTORY_COMPONENTS.items()
+              if f"history_{f}" in ds and dim in ds[f"history_{f}"].dims]  # fmt: skip
     if not fields:
         return {}, np.zeros(0)
     t = np.asarray(ds["time"].values, np.float64)
-    most = min(MAX_HISTORY_SAMPLES, MAX_HISTORY_VALUES // (n * 3 * len(fields)))
+    n_comp = sum(len(_HISTORY_COMPONENTS[f][1]) for f in fields)
+    most = min(MAX_HISTORY_SAMPLES, MAX_HISTORY_VALUES // (n * n_comp))
     if most < MIN_HISTORY_SAMPLES:
         return {}, np.zeros(0)
     step = max(1, int(np.ceil(len(t) / most)))
@@ -453,10 +468,13 @@ def _histories(ds, n: int) -> tuple[dict[str, np.ndarray], np.ndarray]:
     return cols, t
 
 
-_HISTORY_COMPONENTS = {
-    "omega": ("rate", ("p", "q", "r")),
-    "omega_ref": ("rate", ("p", "q", "r")),
-    "surfaces": ("surface", ("aileron", "elevator", "rudder")),
+_HISTORY_COMPONENTS = {  # the file's own labels (io/hdf5.py)
+    "omega": ("rate", RATE_LABELS),
+    "omega_ref": ("rate", RATE_LABELS),
+    "command": ("rate", RATE_LABELS),
+    "surfaces": ("surface", SURFACE_LABELS),
+    "weights_direct_selected": ("weight_direct", WEIGHT_DIRECT_LABELS),
+    "weights_indirect_selected": ("weight_indirect", WEIGHT_INDIRECT_LABELS),
 }
 
 
