@@ -230,10 +230,10 @@ def test_a_clicked_cell_shows_that_combination_with_the_files_values(browser, re
         q = np.array(hsel["omega:q"], float)
         np.testing.assert_array_equal(q, f["history_omega"][c, : len(q), 1])
         # and its commands and selected weights (issue 22: rates and commands, surfaces, weights)
-        np.testing.assert_array_equal(np.array(hsel["command:q"], float),
-                                      f["history_command"][c, : len(q), 1])  # fmt: skip
-        np.testing.assert_array_equal(np.array(hsel["weights_direct_selected:W[q,q]"], float),
-                                      f["history_weights_direct_selected"][c, : len(q), 0])  # fmt: skip
+        cmd_q, w_qq = hsel["command:q"], hsel["weights_direct_selected:W[q,q]"]
+        np.testing.assert_array_equal(np.array(cmd_q, float), f["history_command"][c, : len(q), 1])
+        w_file = f["history_weights_direct_selected"][c, : len(q), 0]
+        np.testing.assert_array_equal(np.array(w_qq, float), w_file)
         # the command that reruns it: the base config and the combination's own values
         cmd = shown.locator("code").inner_text()
         assert cmd.startswith("hafc simulate ") and "--set" in cmd
