@@ -4,8 +4,9 @@ cell's coordinates must equal the combination's own `param_<axis>` values, and e
 flat row (or the not-run fill where the row is not marked done).
 
 Files: the TEST-ONLY FAKE sweep (a zip group, a scalar and a trailing dimension), the same sweep
-interrupted part way (not-done rows), and a real `hafc sweep` + `hafc analyze` of the linear
-plant (conftest's `linear_analysed_sweep`: the analysis group merged)."""
+interrupted part way (not-done rows), the same interrupted and then resumed, a real
+`hafc sweep` + `hafc analyze` of the linear plant (conftest's `linear_analysed_sweep`: the
+analysis group merged), and the main job's map file (``run_default_job`` on a small linear grid)."""
 
 from __future__ import annotations
 
@@ -41,8 +42,35 @@ def files(tmp_path_factory, linear_analysed_sweep):
         run_fake_sweep(partial, SPEC, sim=failing_simulate(100.0), batch_size=4)
     scenario = d / "scenario.h5"  # issue 19: a [scenarios] list, the last dimension
     run_fake_sweep(scenario, SCENARIO_SPEC, batch_size=7)
+    resumed = d / "resumed.h5"  # interrupted part way, then resumed to the end
+    with pytest.raises(Interrupt):
+        run_fake_sweep(resumed, SPEC, sim=failing_simulate(100.0), batch_size=4)
+    run_fake_sweep(resumed, SPEC, batch_size=4, resume=True)
     return {"full": full, "partial": partial, "linear": linear_analysed_sweep,
-            "scenario": scenario}  # fmt: skip
+            "scenario": scenario, "resumed": resumed,
+            "main_job": _main_job_map(d, linear_analysed_sweep)}  # fmt: skip
+
+
+def _main_job_map(d, linear_sweep):
+    """The main job's map file (``run_default_job``: a sweep, then the analysis written into
+    it), on a 3 x 2 linear-plant grid with a short horizon."""
+    import types
+
+    from hafc_jax.cli._default_job import run_default_job
+    from hafc_jax.cli._sweep import run
+    from hafc_jax.sweep import loads_spec
+
+    base = linear_sweep.parent / "lin.toml"
+    curves = loads_spec(f'name = "c"\nbase = "{base}"\n[grid]\ngamma = [0.0]\n')
+    grid = loads_spec(f'name = "m"\nbase = "{base}"\n[grid]\ngamma = [0.0, 10.0, 100.0]\n'
+                      "mu = [0.0, 0.5]\n[output]\nhistories = false\n")  # fmt: skip
+    out = d / "job" / "main.h5"
+    args = types.SimpleNamespace(
+        spec=None, output=str(out), resume=False, overwrite=False, batch_size=None, sets=[],
+        no_progress=True, memory_cap=None, max_file_size=None,
+    )  # fmt: skip
+    assert run_default_job(args, run, curves, grid) == 0
+    return out
 
 
 def _flat(path):
@@ -81,7 +109,7 @@ def _cell_of(ds, grid, c, flat, done):
     return cell
 
 
-@pytest.mark.parametrize("which", ["full", "partial", "linear", "scenario"])
+@pytest.mark.parametrize("which", ["full", "partial", "linear", "scenario", "resumed", "main_job"])
 def test_every_value_is_the_flat_files_at_the_same_combination(files, which):
     path = files[which]
     flat, grid = _flat(path)
@@ -89,6 +117,10 @@ def test_every_value_is_the_flat_files_at_the_same_combination(files, which):
     done = flat["done"].astype(bool)
     if which == "partial":
         assert 0 < done.sum() < done.size
+    if which in ("resumed", "main_job"):
+        assert done.all()
+    if which == "main_job":
+        assert "analysis/plant_delay_margin_s" in flat
     names = {"done": "done"}
     taken = set(ds.coords) | {n for n in flat if "/" not in n}
     for name in flat:

@@ -89,6 +89,27 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def entry() -> None:
+    """The ``hafc`` console script: ``main`` on the command line, then a quick exit.
+
+    After the command (its files closed, stdout and stderr flushed) and the ``atexit`` handlers
+    (h5py's, JAX's, Dask's: they still run), the process ends with ``os._exit``: the
+    interpreter's own teardown of every module and object (about 0.9-1.4 s after a sweep on this
+    machine, issue 22: "a sweep's process lingers after printing its summary") frees only
+    memory, which the operating system takes back at once."""
+    import atexit
+    import os
+
+    code = main()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (BrokenPipeError, ValueError):  # a reader gone, a stream closed: nothing to keep
+            pass
+    atexit._run_exitfuncs()
+    os._exit(code)
+
+
 def _jax_defaults() -> None:
     """Float64, the persistent compilation cache and one host device per core for whatever
     command runs JAX. The entry point sets them; importing the package does not. Through JAX's
@@ -129,6 +150,6 @@ def _silence_stdout() -> None:
 
 if __name__ == "__main__":  # python -m hafc_jax.cli.main: run the package's module, whose
     # UserError the sub-commands raise (this __main__ copy would not catch it)
-    from hafc_jax.cli.main import main as _main
+    from hafc_jax.cli.main import entry as _entry
 
-    sys.exit(_main())
+    _entry()
