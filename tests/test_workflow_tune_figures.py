@@ -38,6 +38,11 @@ def test_the_tune_figure_draws_the_limit_in_use_on_log_axes(tmp_path, capsys):
         f.attrs["verify"] = json.dumps(VERIFY)
     assert main(["plot", str(path)]) == 0
     assert (tmp_path / "tune.tune.png").is_file() and not (tmp_path / "tune.time.png").exists()
+    named = tmp_path / "x.tune.h5"  # hafc tune's default name: x.tune.png, not x.tune.tune.png
+    path.rename(named)
+    assert main(["plot", str(named)]) == 0
+    assert (tmp_path / "x.tune.png").is_file() and not (tmp_path / "x.tune.tune.png").exists()
+    named.rename(path)
     from hafc_jax.io.tune_store import read_tune
     from hafc_jax.plotting.tuning import tune_figure
 

@@ -70,7 +70,7 @@ def run(args) -> int:
     tune_file = is_tune_file(args.results)
     out = Path(
         args.output
-        or (str(Path(args.results).with_suffix(".tune.png")) if tune_file else None)
+        or (_tune_png(args.results) if tune_file else None)
         or default_output(
             args.results,
             args.kind,
@@ -126,3 +126,13 @@ def run(args) -> int:
         print(fig.hafc_note)
     print(out)
     return 0
+
+
+def _tune_png(results: str) -> str:
+    """``out/x.tune.h5`` (hafc tune's default name) -> ``out/x.tune.png``, ``t.h5`` ->
+    ``t.tune.png``."""
+    p = Path(results)
+    stem = p.with_suffix("")
+    return str(
+        stem.with_suffix(".tune.png") if stem.suffix == ".tune" else p.with_suffix(".tune.png")
+    )

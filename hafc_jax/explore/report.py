@@ -483,7 +483,7 @@ def _tune_layout(path: Path):
     from bokeh.models import ColorBar, ColumnDataSource, Div, HoverTool, LinearColorMapper, Span
     from bokeh.plotting import figure
 
-    from hafc_jax.plotting._common import symbol
+    from hafc_jax.parameters import symbol
     from hafc_jax.tuning.spec import feasible_under, predictor_of
 
     from .dataset import open_tune
