@@ -13,7 +13,7 @@ LAYERS = {
     "laws": 1, "parameters": 2, "scenario_set": 3,
     "aircraft": 3, "control": 3, "plant": 4, "cache": 4,
     "analysis": 5, "io": 6, "closed_loop": 6, "tuning": 7, "sweep": 8, "export": 9,
-    "plotting": 10, "explore": 10, "studies": 11, "cli": 12, "docs_config": 12,
+    "plotting": 10, "explore": 10, "studies": 11, "cli": 12, "docs_config": 12, "docs_api": 12,
 }  # fmt: skip
 
 

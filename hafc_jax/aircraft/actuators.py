@@ -41,6 +41,7 @@ POSITION_LIMIT_RAD = (20.0 * DEG, 30.0 * DEG, 30.0 * DEG)  # symmetric: lower = 
 
 
 def default_actuator_params() -> ActuatorParams:
+    """NASA's GTM T2 actuators: first-order lag ``TIME_CONSTANT_S``, rate and position limits."""
     return ActuatorParams(
         time_constant=jnp.full(3, TIME_CONSTANT_S),
         rate_limit=jnp.asarray(RATE_LIMIT_RAD_S),

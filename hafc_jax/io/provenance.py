@@ -29,6 +29,8 @@ def git_commit() -> tuple[str, bool]:
 
 
 def provenance() -> dict[str, str]:
+    """What made a results file: package versions, JAX's backend and the git commit (and
+    whether the checkout was dirty), as written into every file's attributes."""
     import h5py
     import jax
     import numpy as np

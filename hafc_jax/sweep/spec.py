@@ -426,6 +426,7 @@ def _validated(model, raw, where: str):
 
 
 def loads_spec(text: str, *, where: str = "") -> SweepSpec:
+    """A sweep spec from its TOML text (``where`` names it in errors: a ``SpecError``)."""
     try:
         data = loads_toml(text)
     except tomllib.TOMLDecodeError as exc:

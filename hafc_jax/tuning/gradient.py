@@ -59,6 +59,8 @@ class GradResult(NamedTuple):
 
 
 def choose_mode(n_params: int, n_outputs: int = 1, mode: str = "auto") -> str:
+    """The differentiation mode: ``mode`` itself unless "auto", which picks forward mode for
+    few parameters (at most ``FORWARD_MAX`` or the number of outputs) and reverse otherwise."""
     if mode not in MODES:
         raise ConfigError(f"mode must be one of {MODES}, got {mode!r}")
     if mode != "auto":
