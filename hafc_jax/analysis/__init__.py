@@ -35,6 +35,7 @@ from .lyapunov import pi_lyapunov as pi_lyapunov
 from .lyapunov import pi_lyapunov_matrix as pi_lyapunov_matrix
 from .margins import Margins as Margins
 from .margins import margins as margins
+from .margins import reset_trace_counts as reset_trace_counts
 from .root_locus import RootLocus as RootLocus
 from .root_locus import root_locus as root_locus
 from .root_locus import track_branches as track_branches

@@ -450,6 +450,13 @@ def margins_traced(num, den):
 TRACE_COUNTS = {"fast": 0, "eig": 0, "auto": 0}  # traces of the compiled functions below
 
 
+def reset_trace_counts() -> None:
+    """Zero ``TRACE_COUNTS`` (a diagnostic: how many times each compiled margin function has
+    been traced in this process; three integers, so bounded by construction)."""
+    for k in TRACE_COUNTS:
+        TRACE_COUNTS[k] = 0
+
+
 @functools.partial(jax.jit, static_argnums=2)
 def _compiled(num, den, method):
     TRACE_COUNTS[method] += 1  # runs at trace time only

@@ -34,6 +34,7 @@ from ._metrics import Metrics as Metrics
 from ._metrics import Trajectory as Trajectory
 from ._numbers import ConditionNumbers as ConditionNumbers
 from ._numbers import ControllerModel as ControllerModel
+from ._numbers import clear_condition_cache as clear_condition_cache
 from ._numbers import condition_numbers as condition_numbers
 from ._params import LearningParams as LearningParams
 from ._params import Params as Params

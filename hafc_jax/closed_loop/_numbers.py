@@ -26,6 +26,7 @@ numbers of a run are leaves like any other:
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import Any, NamedTuple
 
 import jax
@@ -122,7 +123,22 @@ def _synthetic() -> ConditionNumbers:
     return ConditionNumbers(pt, pt, p.A_nominal, p.B_nominal, Ad, Bd, p.rho, jnp.asarray(True))
 
 
-_CACHE: dict[tuple, ConditionNumbers] = {}  # host-side memo: condition -> NumPy numbers
+# host-side memo: condition -> NumPy numbers, least recently used first; at most CACHE_SIZE
+# conditions (a long-lived process sweeping many conditions keeps a bounded memory)
+CACHE_SIZE = 4096
+_CACHE: OrderedDict[tuple, ConditionNumbers] = OrderedDict()
+
+
+def clear_condition_cache() -> None:
+    """Forget every memoised condition (the disk cache of trims stays)."""
+    _CACHE.clear()
+
+
+def _remember(key: tuple, value: ConditionNumbers) -> ConditionNumbers:
+    _CACHE[key] = value
+    while len(_CACHE) > CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return value
 
 
 def _key(kind: str, e: float, a: float, k: int) -> tuple:
@@ -139,20 +155,24 @@ def condition_numbers(structure: Structure, eas_kt, altitude_ft, damage_case) ->
     synthetic = structure.plant == "linear" and structure.linear_model == "nasa_synthetic"
     kind = "synthetic" if synthetic else "gtm"
     keys = [_key(kind, *row) for row in zip(e, a, k, strict=True)]
-    missing = list(dict.fromkeys(key for key in keys if key not in _CACHE))
+    have = {}
+    for key in dict.fromkeys(keys):
+        if key in _CACHE:
+            _CACHE.move_to_end(key)
+            have[key] = _CACHE[key]
+    missing = [key for key in dict.fromkeys(keys) if key not in have]
     if missing:  # host side: not inside a jit trace (the runner's shape probe avoids it)
-        _solve(missing, synthetic)
-    rows = [_CACHE[key] for key in keys]
+        have.update(_solve(missing, synthetic))
+    rows = [have[key] for key in keys]
     return jax.tree_util.tree_map(lambda *xs: np.stack(xs), *rows)
 
 
-def _solve(missing: list[tuple], synthetic: bool) -> None:
-    if synthetic:
-        for key in missing:
-            _CACHE[key] = jax.tree_util.tree_map(np.asarray, _synthetic())
-    else:
-        for key in missing:
-            _CACHE[key] = jax.tree_util.tree_map(np.asarray, _one_condition(*key[1:]))
+def _solve(missing: list[tuple], synthetic: bool) -> dict[tuple, ConditionNumbers]:
+    out = {}
+    for key in missing:
+        value = _synthetic() if synthetic else _one_condition(*key[1:])
+        out[key] = _remember(key, jax.tree_util.tree_map(np.asarray, value))
+    return out
 
 
 def _where(c, a, b):
