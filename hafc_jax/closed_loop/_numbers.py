@@ -155,12 +155,13 @@ def condition_numbers(structure: Structure, eas_kt, altitude_ft, damage_case) ->
     synthetic = structure.plant == "linear" and structure.linear_model == "nasa_synthetic"
     kind = "synthetic" if synthetic else "gtm"
     keys = [_key(kind, *row) for row in zip(e, a, k, strict=True)]
+    unique = list(dict.fromkeys(keys))
     have = {}
-    for key in dict.fromkeys(keys):
+    for key in unique:
         if key in _CACHE:
             _CACHE.move_to_end(key)
             have[key] = _CACHE[key]
-    missing = [key for key in dict.fromkeys(keys) if key not in have]
+    missing = [key for key in unique if key not in have]
     if missing:  # host side: not inside a jit trace (the runner's shape probe avoids it)
         have.update(_solve(missing, synthetic))
     rows = [have[key] for key in keys]

@@ -484,7 +484,7 @@ def _tune_layout(path: Path):
     from bokeh.plotting import figure
 
     from hafc_jax.parameters import symbol
-    from hafc_jax.tuning.spec import feasible_under, predictor_of
+    from hafc_jax.tuning.spec import feasible_under, limits_in_use, predictor_of
 
     from .dataset import open_tune
 
@@ -493,10 +493,10 @@ def _tune_layout(path: Path):
     coords = json.loads(ds.attrs["coords"]) if "coords" in ds.attrs else ["lin"] * len(names)
     best = json.loads(ds.attrs["best"]) if "best" in ds.attrs else None
     limits = json.loads(ds.attrs["limits"])
-    used = (json.loads(ds.attrs.get("verify", "{}")) or {}).get("limits", {})
+    verify = json.loads(ds.attrs.get("verify", "{}")) or {}
+    used = verify.get("limits", {})
     qn = [str(q) for q in ds["quantity"].values]
-    in_use = {**dict(zip([str(c) for c in ds["constraint"].values], limits, strict=False)),
-              **used}  # fmt: skip
+    in_use = limits_in_use(ds["constraint"].values, limits, verify)
     feasible = feasible_under(ds["quantities"].values, ds["status"].values, qn, in_use,
                               predictor_of(qn))  # fmt: skip
     figs = []

@@ -39,11 +39,10 @@ def tune_figure(data: dict, title: str = "") -> Figure:
         ax.semilogy(np.arange(T), J[:, k], marker=".", label=f"start {k}")
         bad = it["status"][:, k] != 0
         ax.semilogy(np.arange(T)[bad], J[bad, k], "kx")
-    from ..tuning.spec import constraint_quantity, feasible_under, predictor_of
+    from ..tuning.spec import constraint_quantity, feasible_under, limits_in_use, predictor_of
 
     predictor = predictor_of(qs)
-    in_use = {**dict(zip(cons, limits, strict=True)),
-              **(data.get("verify") or {}).get("limits", {})}  # fmt: skip
+    in_use = limits_in_use(cons, limits, data.get("verify"))
     feasible = feasible_under(it["quantities"], it["status"], qs, in_use, predictor)
     its = np.broadcast_to(np.arange(T)[:, None], J.shape)
     if (~feasible).any():  # under the limits in use: the star is the best of the others

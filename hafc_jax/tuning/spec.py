@@ -120,19 +120,33 @@ CLOSED_LOOP_FIXED = (
 )  # fmt: skip
 
 
+def violation(values, limit: float, sense: str):
+    """The normalised constraint ``g <= 0`` (feasible): ``1 - q / limit`` for "min",
+    ``q / limit - 1`` for "max": the tuner's form (``tuner.normalised_constraints``), so the
+    figures' and the report's feasibility is the tuner's to the last bit."""
+    return 1.0 - values / limit if sense == "min" else values / limit - 1.0
+
+
+def limits_in_use(constraints, limits, verify: dict | None) -> dict:
+    """A tune file's limits after verification: its spec's (``constraints``, ``limits``) with
+    those ``verify`` (the file's ``verify`` record, or None) moved."""
+    return {**dict(zip(map(str, constraints), limits, strict=True)),
+            **(verify or {}).get("limits", {})}  # fmt: skip
+
+
 def feasible_under(quantities, status, names: list[str], limits: dict, predictor: str = "paper"):
     """Which iterates are feasible under ``limits`` (name -> limit; the ones in use after
-    verification): status ok and every constraint met. ``quantities`` ``(..., k)`` in the
-    order of ``names`` (a tune file's ``quantities``); NumPy, for the figures and the report."""
+    verification): status ok and every constraint's ``violation`` <= 0. ``quantities``
+    ``(..., k)`` in the order of ``names`` (a tune file's ``quantities``); NumPy, for the
+    figures and the report."""
     import numpy as np
 
     ok = np.asarray(status) == 0
     q = np.asarray(quantities, np.float64)
     for name, lim in limits.items():
         quantity, sense = constraint_quantity(name, predictor)
-        v = q[..., list(names).index(quantity)]
         with np.errstate(invalid="ignore"):
-            ok = ok & ((v >= lim) if sense == "min" else (v <= lim))
+            ok = ok & (violation(q[..., list(names).index(quantity)], lim, sense) <= 0)
     return ok
 
 

@@ -61,7 +61,7 @@ from . import closed_loop
 from . import scenarios as robust
 from .gradient import gradient_function, to_coords, to_params
 from .objective import MARGIN_AXES, objective_value
-from .spec import TuneSpec, constraint_quantity
+from .spec import TuneSpec, constraint_quantity, violation
 
 AXIS_Q = 1
 CHECK_SCAN = 20  # the check scans delays 0.1, 0.2, ..., 2.0 x the limit (one batch)
@@ -134,8 +134,7 @@ def normalised_constraints(
     for name, lim in (limits or spec.tune.constraints).items():
         q, sense = constraint_quantity(name, spec.tune.predictor)
         i = qs.index(q)
-        v = values[..., i]
-        g.append(1.0 - v / lim if sense == "min" else v / lim - 1.0)
+        g.append(violation(values[..., i], lim, sense))
         idx.append((i, -1.0 / lim if sense == "min" else 1.0 / lim))
     n = values.shape[:-1]
     return (np.stack(g, -1) if g else np.zeros(n + (0,))), idx
