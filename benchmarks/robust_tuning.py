@@ -100,12 +100,14 @@ def _result(found: list, runs: int, seconds: float, **extra) -> dict:
             "feasible_points": found[:64], **extra}  # fmt: skip
 
 
-def random_search(spec, scen, budget_s, batch, seed):
+def random_search(spec, scen, budget_s, batch, seed, max_runs=None):
+    """Uniform points, ``batch`` at a time, until ``budget_s`` has passed (or, given
+    ``max_runs``, until that many runs are done: a budget the machine's load cannot shrink)."""
     from hafc_jax.tuning.tuner import grid_values
 
     rng = np.random.default_rng(seed)
     found, runs, t0 = [], 0, time.perf_counter()
-    while time.perf_counter() - t0 < budget_s:
+    while (runs < max_runs) if max_runs else (time.perf_counter() - t0 < budget_s):
         pts = _points(spec, rng.uniform(size=(batch, len(spec.names))))
         res = grid_values(spec, pts, batch * scen.size, scen)
         found += _feasible(pts, res)
@@ -214,6 +216,32 @@ def run(spec, batch, seed, reference_factor):
             **out}  # fmt: skip
 
 
+def reference_only(spec, path: Path, batch, seed, runs) -> dict:
+    """Add the reference random search to an earlier race's results, its budget in runs.
+
+    ``runs`` sets the reference's size, whatever the load: ``--reference-runs`` is what ``k``
+    tuner wall-clocks buy at the rate the earlier race measured for random search (its
+    faster contender, runs per second). The tuner's answer is the earlier race's."""
+    from hafc_jax.tuning.tuner import grid_values, scenarios_of
+
+    res = json.loads(path.read_text())
+    scen = scenarios_of(spec)
+    u = np.full((batch, len(spec.names)), 0.5)
+    grid_values(spec, _points(spec, u), batch * scen.size, scen)  # warm-up, outside the clock
+    rate = max(res[k]["runs"] / res[k]["seconds"] for k in ("random", "random_10x"))
+    ref = random_search(spec, scen, 0.0, batch, seed + 2, max_runs=runs)
+    ref["simulated"] = simulated(spec, scen, ref["params"])
+    ref["verified"] = best_verified(spec, scen, ref.pop("feasible_points"))
+    ref["rate_runs_per_s"] = rate
+    ref["tuner_wall_clocks"] = ref["runs"] / (rate * res["budget_s"])
+    res["random_reference"] = ref
+    res["ratios_tuner_over"]["random_reference"] = res["tuner"]["objective"] / ref["objective"]
+    res["ratios_tuner_over"]["verified_random_reference"] = (
+        res["tuner_verified"]["objective"] / ref["verified"]["objective"]
+    )
+    return res
+
+
 def main(argv=None):
     import hafc_jax
 
@@ -229,16 +257,33 @@ def main(argv=None):
                     help="the reference random search's budget in tuner wall-clocks")  # fmt: skip
     ap.add_argument("--out", default=None,
                     help="results JSON (default benchmarks/results/<spec stem>.json)")  # fmt: skip
+    ap.add_argument("--reference-runs", type=int, default=0,
+                    help="add a reference random search of this many runs to the spec's "
+                         "earlier results (--out) and nothing else")  # fmt: skip
     a = ap.parse_args(argv)
     load0 = os.getloadavg()
+    name = "robust_tuning" if Path(a.spec) == SPEC else f"robust_tuning_{Path(a.spec).stem}"
+    a.out = a.out or str(ROOT / "benchmarks" / "results" / f"{name}.json")
+    if a.reference_runs:
+        t0 = time.perf_counter()
+        res = reference_only(load_tune_spec(a.spec), Path(a.out), a.batch, a.seed,
+                             a.reference_runs)  # fmt: skip
+        ref = res["random_reference"]
+        ref["load_average"] = {"before": load0, "after": os.getloadavg()}
+        ref["process_s"] = time.perf_counter() - t0
+        Path(a.out).write_text(json.dumps(res, indent=2, default=float))
+        print(f"reference: J = {ref['objective']:.5g} in {ref['seconds']:.1f} s "
+              f"({ref['runs']} runs, {ref['tuner_wall_clocks']:.2f} tuner wall-clocks), "
+              f"verified J = {ref['verified']['objective']:.5g}; tuner / it: "
+              f"{res['ratios_tuner_over']['random_reference']:.4f}, verified "
+              f"{res['ratios_tuner_over']['verified_random_reference']:.4f}")  # fmt: skip
+        return 0
     if a.quick:
         spec = parse_tune_spec(QUICK.format(root=ROOT))
         res = run(spec, batch=4, seed=a.seed, reference_factor=1.5)
     else:
         res = run(load_tune_spec(a.spec), batch=a.batch, seed=a.seed,
                   reference_factor=a.reference_factor)  # fmt: skip
-    name = "robust_tuning" if Path(a.spec) == SPEC else f"robust_tuning_{Path(a.spec).stem}"
-    a.out = a.out or str(ROOT / "benchmarks" / "results" / f"{name}.json")
     res["load_average"] = {"before": load0, "after": os.getloadavg()}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=2, default=float))

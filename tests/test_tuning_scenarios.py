@@ -226,7 +226,13 @@ def test_the_verified_answer_is_stable_at_the_limit_in_every_scenario(tmp_path):
     """With ``verify`` the answer is feasible by the analysis at every scenario and stable in
     simulation at the constraint's delay at every scenario (the checks run one batch over the
     scenarios); a 6 s horizon, the divergence test's two windows."""
-    from hafc_jax.tuning.tuner import check, scenarios_of, stable_at_delays, tune
+    from hafc_jax.tuning.tuner import (
+        check,
+        scenarios_of,
+        stable_at_delays,
+        stable_up_to_delays,
+        tune,
+    )
 
     spec = _spec(tmp_path, reduce="softmax", **{
         "duration_s = 1.5": "duration_s = 6.0", "steps = 3": "steps = 40\npatience = 4\nverify = 4",
@@ -240,6 +246,36 @@ def test_the_verified_answer_is_stable_at_the_limit_in_every_scenario(tmp_path):
     assert all(r["feasible_by_analysis"] for r in chk["scenarios"])
     assert all(r["delay_margin_s"] >= res["limits"]["min_delay_margin_s"] for r in chk["scenarios"])
     assert stable_at_delays(spec, best["params"], 0.05, scen).all()
+    assert stable_up_to_delays(spec, best["params"], 0.05, scen).all()  # and below the limit
+
+
+def test_verify_scans_the_delays_up_to_the_limit(tmp_path, monkeypatch):
+    """Issue 19 item 5: ``verify`` checks every scenario at ``VERIFY_SCAN`` delays up to the
+    constraint's (one batch), not at the limit alone. The divergence test is replaced by a known
+    unstable band, 15-25 ms in damage case 4 only, stable at the 50 ms limit: the round fails and
+    names exactly case 4's scenarios."""
+    from hafc_jax.closed_loop import divergence
+    from hafc_jax.tuning import tuner
+
+    calls = []
+
+    def diverges_at(cfg, rows, delays, axes=(1,)):
+        d = np.asarray(delays, np.float64)
+        calls.append(d)
+        case = np.array([r["damage_case"] for r in rows])
+        return (case == 4) & (d > 0.015) & (d < 0.025)
+
+    monkeypatch.setattr(divergence, "diverges_at", diverges_at)
+    monkeypatch.setattr(tuner, "check_horizon", lambda cfg: cfg)  # no run: the file's horizon
+    spec = _spec(tmp_path, **{"steps = 3": "steps = 3\nverify = 1"})
+    res = tuner.tune(spec, progress=False)
+    scen = tuner.scenarios_of(spec)
+    case4 = [scen.labels[k] for k in range(scen.size) if scen.row(k)["damage_case"] == 4]
+    (r,) = res["verify_rounds"]
+    assert not r["stable"] and r["unstable"] == case4 and len(case4) == 2
+    assert calls[0].size == scen.size * tuner.VERIFY_SCAN  # one batch
+    assert calls[0].max() == pytest.approx(0.05) and calls[0].min() == pytest.approx(0.005)
+    assert not res["best"]["verified_stable_at_min_delay"]
 
 
 def test_every_law_of_the_comparison_has_a_predicted_margin_to_hold():

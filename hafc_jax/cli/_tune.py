@@ -38,7 +38,8 @@ def verify_record(res: dict, spec) -> dict:
     limit in use, the point checked, whether it held at the constraint's delay) and the
     limits in use at the end against the spec's."""
     rounds = [{"limit": r["limit"], "params": r["params"], "stable": bool(r["stable"]),
-               "iteration": r["iteration"]} for r in res.get("verify_rounds", [])]  # fmt: skip
+               "iteration": r["iteration"], "unstable": list(r.get("unstable", []))}
+              for r in res.get("verify_rounds", [])]  # fmt: skip
     return {"rounds": rounds, "limits": dict(res.get("limits", {})),
             "spec_limits": dict(spec.tune.constraints)}  # fmt: skip
 
@@ -49,8 +50,10 @@ def verify_lines(verify: dict) -> list[str]:
     for k, r in enumerate(verify.get("rounds", [])):
         point = ", ".join(f"{n} = {v:.6g}" for n, v in r["params"].items())
         held = "stable" if r["stable"] else "NOT stable"
+        where = f" (unstable in {', '.join(r['unstable'])})" if r.get("unstable") else ""
         out.append(f"verify {k + 1}: best under a predicted margin >= {r['limit']:.4g} s "
-                   f"({point}) is {held} at the constraint's delay in simulation")  # fmt: skip
+                   f"({point}) is {held} at every delay up to the constraint's in "
+                   f"simulation{where}")  # fmt: skip
     for name, lim in verify.get("limits", {}).items():
         was = verify.get("spec_limits", {}).get(name)
         if was is not None and lim != was:

@@ -65,6 +65,7 @@ from .spec import TuneSpec, constraint_quantity, violation
 
 AXIS_Q = 1
 CHECK_SCAN = 20  # the check scans delays 0.1, 0.2, ..., 2.0 x the limit (one batch)
+VERIFY_SCAN = 10  # verify runs delays 0.1, 0.2, ..., 1.0 x the limit (one batch)
 # the delay-margin constraints verify raises together (pitch first: its limit is the bracket's)
 DELAY_LIMITS = ("min_delay_margin_s", "min_delay_margin_p_s", "min_delay_margin_r_s")
 
@@ -313,10 +314,13 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         best = best_feasible(spec, hist, limits)
         if best is None:
             break
-        stable = stable_at_delay(spec, best["params"], t.constraints[key], scen)
+        ok = stable_up_to_delays(spec, best["params"], t.constraints[key], scen)
+        stable = bool(ok.all())
         verify_runs += 1
         rounds.append({"limit": limits[key], "params": best["params"], "stable": stable,
-                       "iteration": len(rows), "best": best, "limits": dict(limits)})  # fmt: skip
+                       "iteration": len(rows), "best": best, "limits": dict(limits),
+                       "unstable": [scen.labels[k] for k in np.flatnonzero(~ok)] if scen
+                       else []})  # fmt: skip
         if len(rounds) >= n_verify or len(rows) >= t.steps + 1:
             break  # out of checks / steps: reported as it is
         new = next_limit([(r["limit"], r["stable"]) for r in rounds], t.verify_step)
@@ -449,6 +453,23 @@ def stable_at_delays(spec: TuneSpec, params: dict[str, float], delay_s: float, s
     traj = simulate_batch(cfg, stack_params([default_params(cfg, delay_s=delay_s, **r)
                                              for r in rows]))  # fmt: skip
     return ~divergence.diverged(cfg, traj, watched_axes(spec))
+
+
+def stable_up_to_delays(
+    spec: TuneSpec, params: dict[str, float], delay_s: float, scen=None, n: int = VERIFY_SCAN
+) -> np.ndarray:
+    """Per scenario (``(S,)`` bool, ``(1,)`` without a set): stable at every one of ``n`` delays
+    ``delay_s / n, 2 delay_s / n, ..., delay_s``, all scenarios x delays one batch. What
+    ``verify`` checks: the simulated margin need not be monotone in the delay, so a run stable
+    at the constraint's delay alone can hide an unstable band below it."""
+    over = {"save_every": 1, **{k: float(v) for k, v in params.items()}}
+    cfg = check_horizon(config_of(spec, over))
+    rows = [scen.row(k) for k in range(scen.size)] if scen else [{}]
+    delays = delay_s * np.arange(1, n + 1) / n
+    grid = [(r, d) for r in rows for d in delays]
+    div = divergence.diverges_at(cfg, [r for r, _ in grid], [d for _, d in grid],
+                                 watched_axes(spec))  # fmt: skip
+    return ~np.asarray(div).reshape(len(rows), n).any(-1)
 
 
 def _optax(spec, evaluate, record, x, lo, hi, width, its, n_con):
