@@ -20,9 +20,10 @@ every clock):
   ``Trial.set_constraint``): one trial is one batched evaluation of every scenario (12 runs),
   trials until ``T`` has passed.
 
-Every answer is then checked by simulation at every scenario (stable at 0.05 s), outside the
-budgets, and each contender's feasible points are checked in order of J (at most 64) for its
-best point that is also stable there: what the verified tuner is compared with. Reported: the
+Every answer is then checked by simulation at every scenario (stable at 10 delays up to 0.05 s,
+what ``verify`` checks; before 2026-12-24 at 0.05 s alone), outside the budgets, and each
+contender's feasible points are checked in order of J (at most 64) for its best point that is
+also stable there: what the verified tuner is compared with. Reported: the
 objectives, their ratios (``tuner / other``; the goal at most 0.95 at equal wall-clock, at most
 1.02 against ``10 T`` random search; ``verified_*``: the verified tuner against the contenders'
 best verified points), runs, the load average.
@@ -87,6 +88,11 @@ def _points(spec, u):
     return {k: p[:, i] for i, k in enumerate(spec.names)}
 
 
+def _size(scen) -> int:
+    """Runs per point: the scenarios, or 1 for a spec without a set."""
+    return scen.size if scen is not None else 1
+
+
 def _feasible(pts, res) -> list[tuple[float, dict]]:
     """A batch's feasible points (by the analysis at every scenario) as (J, params)."""
     return [(float(res["objective"][k]), {n: float(v[k]) for n, v in pts.items()})
@@ -109,7 +115,7 @@ def random_search(spec, scen, budget_s, batch, seed, max_runs=None):
     found, runs, t0 = [], 0, time.perf_counter()
     while (runs < max_runs) if max_runs else (time.perf_counter() - t0 < budget_s):
         pts = _points(spec, rng.uniform(size=(batch, len(spec.names))))
-        res = grid_values(spec, pts, batch * scen.size, scen)
+        res = grid_values(spec, pts, batch * _size(scen), scen)
         found += _feasible(pts, res)
         runs += res["runs"]
     return _result(found, runs, time.perf_counter() - t0)
@@ -127,7 +133,7 @@ def optuna_search(spec, scen, budget_s, seed):
     def objective(trial):
         u = np.array([[trial.suggest_float(f"u{i}", 0.0, 1.0) for i in range(len(lo))]])
         pts = _points(spec, u)
-        res = grid_values(spec, pts, scen.size, scen)
+        res = grid_values(spec, pts, _size(scen), scen)
         found.extend(_feasible(pts, res))
         # constraints <= 0 are feasible: the worst normalised constraint, +1 where a run failed
         viol = float(np.max(res["violation"][0])) if res["violation"].size else 0.0
@@ -145,14 +151,16 @@ def optuna_search(spec, scen, budget_s, seed):
 
 
 def simulated(spec, scen, params):
-    """Stable at the constraint's delay in every scenario (one batch), and which are not."""
-    from hafc_jax.tuning.tuner import stable_at_delays
+    """Stable at every one of the 10 delays up to the constraint's in every scenario (one batch;
+    ``tuner.stable_up_to_delays``, what ``verify`` checks), and which scenarios are not."""
+    from hafc_jax.tuning.tuner import stable_up_to_delays
 
     if params is None:
         return {"stable_everywhere": False, "unstable": []}
-    ok = stable_at_delays(spec, params, spec.tune.constraints["min_delay_margin_s"], scen)
+    ok = stable_up_to_delays(spec, params, spec.tune.constraints["min_delay_margin_s"], scen)
+    labels = scen.labels if scen is not None else ("the run",)
     return {"stable_everywhere": bool(ok.all()),
-            "unstable": [scen.labels[k] for k in np.flatnonzero(~ok)]}  # fmt: skip
+            "unstable": [labels[k] for k in np.flatnonzero(~ok)]}  # fmt: skip
 
 
 def best_verified(spec, scen, found: list) -> dict:
@@ -187,8 +195,8 @@ def run(spec, batch, seed, reference_factor):
     if warm["best"] is not None:
         check(spec, warm["best"]["params"], scen=scen)
     u = np.full((1, len(spec.names)), 0.5)
-    grid_values(spec, _points(spec, np.repeat(u, batch, 0)), batch * scen.size, scen)
-    grid_values(spec, _points(spec, u), scen.size, scen)
+    grid_values(spec, _points(spec, np.repeat(u, batch, 0)), batch * _size(scen), scen)
+    grid_values(spec, _points(spec, u), _size(scen), scen)
     warm_s = time.perf_counter() - t
 
     unverified = spec.model_copy(update={"tune": spec.tune.model_copy(update={"verify": 0})})
@@ -199,18 +207,19 @@ def run(spec, batch, seed, reference_factor):
         "tuner_verified": timed_tune(spec, scen),
         "random": random_search(spec, scen, budget, batch, seed),
         "optuna": optuna_search(spec, scen, budget, seed),
-        "random_10x": random_search(spec, scen, reference_factor * budget, batch, seed + 1),
-        # (named 10x for the default reference_factor; the factor used is in the results)
     }
+    if reference_factor:  # named 10x for the default factor; the factor used is in the results
+        out["random_10x"] = random_search(spec, scen, reference_factor * budget, batch, seed + 1)
     for v in out.values():
         v["simulated"] = simulated(spec, scen, v["params"])
         if "feasible_points" in v:
             v["verified"] = best_verified(spec, scen, v.pop("feasible_points"))
     J, Jv = out["tuner"]["objective"], out["tuner_verified"]["objective"]
-    ratios = {k: J / out[k]["objective"] for k in ("random", "optuna", "random_10x")}
-    ratios |= {f"verified_{k}": Jv / out[k]["verified"]["objective"]
-               for k in ("random", "optuna", "random_10x")}  # fmt: skip
-    return {"spec": spec.name, "scenarios": list(scen.labels), "excluded": list(scen.excluded),
+    others = [k for k in ("random", "optuna", "random_10x") if k in out]
+    ratios = {k: J / out[k]["objective"] for k in others}
+    ratios |= {f"verified_{k}": Jv / out[k]["verified"]["objective"] for k in others}
+    return {"spec": spec.name, "scenarios": list(scen.labels) if scen else [],
+            "excluded": list(scen.excluded) if scen else [],
             "budget_s": budget, "warm_up_s": warm_s, "batch": batch,
             "reference_factor": reference_factor, "ratios_tuner_over": ratios,
             **out}  # fmt: skip
@@ -227,7 +236,7 @@ def reference_only(spec, path: Path, batch, seed, runs) -> dict:
     res = json.loads(path.read_text())
     scen = scenarios_of(spec)
     u = np.full((batch, len(spec.names)), 0.5)
-    grid_values(spec, _points(spec, u), batch * scen.size, scen)  # warm-up, outside the clock
+    grid_values(spec, _points(spec, u), batch * _size(scen), scen)  # warm-up, outside the clock
     rate = max(res[k]["runs"] / res[k]["seconds"] for k in ("random", "random_10x"))
     ref = random_search(spec, scen, 0.0, batch, seed + 2, max_runs=runs)
     ref["simulated"] = simulated(spec, scen, ref["params"])
@@ -253,8 +262,12 @@ def main(argv=None):
     ap.add_argument("--batch", type=int, default=32, help="random search points per batch")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--spec", default=str(SPEC), help="the tune spec raced (default: %(default)s)")
-    ap.add_argument("--reference-factor", type=float, default=10.0,
-                    help="the reference random search's budget in tuner wall-clocks")  # fmt: skip
+    ap.add_argument(
+        "--reference-factor",
+        type=float,
+        default=10.0,
+        help="the reference random search's budget in tuner wall-clocks; 0: none",
+    )
     ap.add_argument("--out", default=None,
                     help="results JSON (default benchmarks/results/<spec stem>.json)")  # fmt: skip
     ap.add_argument("--reference-runs", type=int, default=0,
@@ -288,6 +301,8 @@ def main(argv=None):
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=2, default=float))
     for k in ("tuner", "tuner_verified", "random", "optuna", "random_10x"):
+        if k not in res:
+            continue
         r = res[k]
         v = r.get("verified")
         ver = f"; best verified J = {v['objective']:.5g} (rank {v['rank']})" if v else ""
