@@ -57,3 +57,20 @@ def test_no_unstable_scanned_delay_gives_inf(synthetic):
     assert np.isinf(hi[0]) and np.isinf(hi[1]) and lo[0] == scan[-1]
     assert hi[2] == pytest.approx(0.020) and 0.015 <= lo[2] < 0.020
     assert hi[2] - lo[2] <= 0.005 / 2**3 + 1e-15
+
+
+def test_the_shared_batches_give_the_separate_searches_answers(synthetic):
+    """``delay_checks`` (the tuner's final check) batches the bisection, the scan and the run
+    at the limit together: the same answers as the three searches alone, in ``iterations + 1``
+    batches instead of ``2 iterations + 3``."""
+    scan = np.arange(1, 21) * 0.005
+    b_lo, b_hi, _ = divergence.delay_bisection(_Cfg(), ROWS, 6, 1e-3)
+    f_lo, f_hi = divergence.first_unstable_delay(_Cfg(), ROWS, scan, 6)
+    at = divergence.diverges_at(_Cfg(), ROWS, np.full(len(ROWS), 0.045))
+    separate = len(synthetic)
+    d = divergence.delay_checks(_Cfg(), ROWS, scan, 6, limit=0.045, lo=1e-3)
+    assert len(synthetic) - separate == 6 + 1 and separate == 2 * 6 + 3
+    for got, want in [("bisected_lo", b_lo), ("bisected_hi", b_hi), ("first_unstable_lo", f_lo),
+                      ("first_unstable_hi", f_hi), ("diverges_at_limit", at)]:  # fmt: skip
+        np.testing.assert_array_equal(d[got], want)
+    assert d["diverges_at_limit"].tolist() == [True, False, True]  # 45 ms: in row 0's band

@@ -9,6 +9,7 @@ flattens it into named datasets (``flat.flatten_analysis``); ``analyze_batch`` i
 that flat form, kept for callers of the earlier API.
 """
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -117,6 +118,31 @@ def analyze(
     vals = [np.broadcast_to(v, (n_runs, 3)) for v in vals]
     p = dict(zip(names, vals, strict=True))
     inputs = Inputs(**{k: np.ascontiguousarray(p[k]) for k in Inputs._fields})
+    with jax.default_device(jax.devices("cpu")[0]):  # the analysis runs on the CPU
+        g, c, chi, eig, rad, approx, loops = jax.tree_util.tree_map(
+            np.asarray, _analysis_core(law, extra, {k: np.ascontiguousarray(v) for k, v in
+                                                    p.items()})
+        )  # fmt: skip
+        m = {k: jax.tree_util.tree_map(np.asarray, margins(*nd)) for k, nd in loops.items()}
+    return BatchAnalysis(
+        law=law,
+        inputs=inputs,
+        coupling=Coupling(g, c),
+        charpoly=chi,
+        eig=Eigen(np.real(eig), np.imag(eig)),
+        radius_exact=rad,
+        approximations={k: Approximation(*v) for k, v in approx.items()},
+        margins=LoopMargins(**m),
+    )
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _analysis_core(law, extra, p):
+    """Everything of ``analyze`` before the margins, as one compiled program per law and batch
+    shape (one executable for the persistent cache, where the eager operations were about a
+    hundred small compilations in every process; the same values bit for bit): the coupling,
+    the characteristic polynomial, its exact roots and radius, the law's approximations with
+    their errors (fields of ``Approximation`` in order) and the two loops' (num, den)."""
     learn = {k: p[k] for k in ("gamma", "mu", "lam", "r", "alpha0", "alpha1", "gamma_pe")}
     g, c = coupling_of(law, {**learn, **{k: p[k] for k in extra}, "kp": p["kp"], "ki": p["ki"]})
     chi = characteristic_polynomial(p["kp"], p["ki"], g, c)
@@ -127,30 +153,14 @@ def analyze(
         if fn_law != law:
             continue
         ap = fn(p["kp"], p["ki"], **_approx_args(law, learn))
-        err = relative_errors(ap.roots, jax.device_put(eig, jax.devices("cpu")[0]))
-        approx[name] = Approximation(
-            kp_bar=np.asarray(ap.kp_bar),
-            ki_bar=np.asarray(ap.ki_bar),
-            radius=np.asarray(ap.radius),
-            err_pair=np.asarray(jnp.maximum(err[..., 0], err[..., 1])),
-            err_real=np.asarray(err[..., 2]),
-            err_radius=np.asarray(jnp.abs(ap.radius - rad) / rad),
-        )
+        err = relative_errors(ap.roots, eig)
+        approx[name] = (ap.kp_bar, ap.ki_bar, ap.radius, jnp.maximum(err[..., 0], err[..., 1]),
+                        err[..., 2], jnp.abs(ap.radius - rad) / rad)  # fmt: skip
     loops = {
         "lr": loop_learning_rate(law, p["kp"], p["ki"], **learn, **{k: p[k] for k in extra}),
         "plant": loop_plant_input(p["kp"], p["ki"], g, c),
     }
-    m = {k: jax.tree_util.tree_map(np.asarray, margins(*nd)) for k, nd in loops.items()}
-    return BatchAnalysis(
-        law=law,
-        inputs=inputs,
-        coupling=Coupling(np.asarray(g), np.asarray(c)),
-        charpoly=np.asarray(chi),
-        eig=Eigen(np.asarray(jnp.real(eig)), np.asarray(jnp.imag(eig))),
-        radius_exact=np.asarray(rad),
-        approximations=approx,
-        margins=LoopMargins(**m),
-    )
+    return g, c, chi, eig, rad, approx, loops
 
 
 def _runs_by_axes(name, value) -> np.ndarray:

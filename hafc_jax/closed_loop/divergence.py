@@ -11,6 +11,10 @@ makes it (the tuner's checks and the studies share these; issue 17 item 7, issue
 - ``first_unstable_delay``: every delay of a grid run as one batch; the smallest one that
   diverges and the largest stable one below it, narrowed by bisections. Right where the margin
   is not monotone, to the grid's spacing.
+- ``delay_checks``: both, and the run at one more delay (a limit), sharing their batches: the
+  bracket's top, the grid and the limit in one batch, then each halving of the bisection and
+  of the scan's bracket in one batch (``iterations + 1`` batches instead of ``2 iterations +
+  3``; the same decisions, every run being the same run however it is batched).
 
 Rows are run parameters (dicts for ``default_params``: the design's learning rates and a
 scenario's condition); each call simulates all rows at their delays in one ``simulate_batch``.
@@ -97,3 +101,33 @@ def first_unstable_delay(cfg, rows, scan, iterations=0, axes=(Q,)):
         hi = np.where(live & d, mid, hi)
         lo = np.where(live & ~d, mid, lo)
     return lo, hi
+
+
+def delay_checks(cfg, rows, scan, iterations=0, limit=None, lo=1e-3, hi=None, axes=(Q,)):
+    """``delay_bisection(cfg, rows, iterations, lo, hi)``, ``first_unstable_delay(cfg, rows,
+    scan, iterations)`` and ``diverges_at`` the delay ``limit`` (default the scan's last),
+    with their runs batched together: a dict of per-row ``bisected_lo``, ``bisected_hi``,
+    ``first_unstable_lo``, ``first_unstable_hi`` and ``diverges_at_limit``."""
+    scan = np.asarray(scan, np.float64)
+    n, k = len(rows), scan.size
+    limit = scan[-1] if limit is None else float(limit)
+    b_lo = np.full(n, lo)
+    b_hi = np.full(n, cfg.delay_max_s if hi is None else hi)
+    first = np.concatenate([b_hi[:, None], np.repeat(scan[None], n, 0), np.full((n, 1), limit)], 1)
+    div = diverges_at(cfg, [r for r in rows for _ in range(k + 2)], first.ravel(), axes)
+    div = np.asarray(div).reshape(n, k + 2)
+    top_div, grid, at_limit = div[:, 0], div[:, 1 : k + 1], div[:, k + 1]
+    idx = np.where(grid.any(-1), np.argmax(grid, -1), k)
+    f_lo = np.where(idx > 0, scan[np.maximum(idx - 1, 0)], 0.0)
+    f_hi = np.where(idx < k, scan[np.minimum(idx, k - 1)], np.inf)
+    live = np.isfinite(f_hi) & (idx > 0)
+    for _ in range(iterations):
+        b_mid = np.sqrt(b_lo * b_hi)
+        f_mid = np.where(live, 0.5 * (f_lo + f_hi), 0.0)
+        d = np.asarray(diverges_at(cfg, [*rows, *rows], np.concatenate([b_mid, f_mid]), axes))
+        db, df = d[:n], d[n:]
+        b_hi, b_lo = np.where(db, b_mid, b_hi), np.where(db, b_lo, b_mid)
+        f_hi, f_lo = np.where(live & df, f_mid, f_hi), np.where(live & ~df, f_mid, f_lo)
+    return {"bisected_lo": b_lo, "bisected_hi": np.where(top_div, b_hi, np.inf),
+            "first_unstable_lo": f_lo, "first_unstable_hi": f_hi,
+            "diverges_at_limit": at_limit}  # fmt: skip

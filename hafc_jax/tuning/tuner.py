@@ -721,11 +721,12 @@ def check(
         cfg = check_horizon(config_of(spec, over))
         # the point's per-axis rates (default_params reads them from cfg) at every scenario
         rows = [{"gamma": cfg.gamma, **(scen.row(k) if scen else {})} for k in range(len(labels))]
-        axes = watched_axes(spec)
-        lo, hi, _ = divergence.delay_bisection(cfg, rows, iters, 1e-3, None, axes)
         scan = dm_min * np.arange(1, CHECK_SCAN + 1) / (CHECK_SCAN // 2)  # 0.1 .. 2 x the limit
-        f_lo, f_hi = divergence.first_unstable_delay(cfg, rows, scan, iters, axes)
-        stable = stable_at_delays(spec, params, dm_min, scen)
+        # the bisection, the scan and the run at the limit, their runs batched together
+        d = divergence.delay_checks(cfg, rows, scan, iters, dm_min, 1e-3, None, watched_axes(spec))
+        lo, hi = d["bisected_lo"], d["bisected_hi"]
+        f_lo, f_hi = d["first_unstable_lo"], d["first_unstable_hi"]
+        stable = ~d["diverges_at_limit"]
         below = np.isfinite(f_hi) & (f_hi <= dm_min * (1 + 1e-12))  # a delay <= limit diverges
         # the bisection against the run at the limit, and against the scan: a stable delay
         # found beyond the first unstable scanned one (the margin is not monotone there)
