@@ -141,6 +141,12 @@ def test_tuner_streams_iterates_respects_bounds_and_plots(linear_spec_path, tmp_
     assert len(shown) >= 1 and set(shown) <= {float(f"{j:.4g}") for j in running}
     png = tmp_path / "t.png"
     assert main(["plot", str(out), "-o", str(png)]) == 0 and png.stat().st_size > 10_000
+    # where the time went: one entry per gradient call (an iterate each), the parts within the
+    # process's age (this test's process is older than the command: an upper bound only)
+    tm = d["timings"]
+    assert len(tm["calls_s"]) == it["x"].shape[0] and min(tm["calls_s"]) > 0
+    parts = tm["scan_s"] + sum(tm["calls_s"]) + sum(tm["verify_s"]) + tm.get("check_s", 0.0)
+    assert tm["process_s"] is None or parts < tm["process_s"]
 
 
 def test_the_bars_best_is_the_best_yet_under_the_limits_in_use():

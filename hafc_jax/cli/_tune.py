@@ -9,7 +9,10 @@ by simulation.
 from __future__ import annotations
 
 import json
+import os
 import sys
+import time
+from pathlib import Path
 
 
 def add_parser(subparsers) -> None:
@@ -31,6 +34,17 @@ def add_parser(subparsers) -> None:
         help="override a base-config key (value parsed as TOML); repeatable",
     )  # fmt: skip
     p.set_defaults(func=run)
+
+
+def process_seconds() -> float | None:
+    """Seconds since this process started (Linux: its start time in ``/proc/self/stat`` against
+    ``/proc/uptime``), or None elsewhere."""
+    try:
+        start = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19]
+        uptime = Path("/proc/uptime").read_text().split()[0]
+        return float(uptime) - int(start) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def verify_record(res: dict, spec) -> dict:
@@ -118,11 +132,16 @@ def run(args) -> int:
         w.write_json("verify", verify)
         summary = {"file": str(out), "best": best, "iterations": res["calls"],
                    "starts": res["starts"]}  # fmt: skip
+        timings = dict(res["timings"])
         if best is not None and not args.no_check:
+            t_check = time.perf_counter()
             summary["check"] = check(spec, best["params"], scen=scen)
+            timings["check_s"] = time.perf_counter() - t_check
             w.write_json("check", summary["check"])
         if spec.tune.map and len(spec.names) == 2:
             w.write_map(objective_map(spec, spec.tune.map))
+        timings["process_s"] = process_seconds()  # up to the file's last write
+        w.write_json("timings", timings)
     if args.json:
         print(json.dumps(summary, indent=2, default=float))
         return 0

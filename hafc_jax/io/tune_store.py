@@ -113,7 +113,7 @@ def read_tune(path: str | Path) -> dict:
                 raise ResultsFileError(f"{path} is not a tune file")
             out = {k: (json.loads(v) if k in ("names", "coords", "quantities", "constraints",
                                               "limits", "best", "check", "verify", "scenarios",
-                                              "excluded", "reduce") else v)
+                                              "excluded", "reduce", "timings") else v)
                    for k, v in f.attrs.items()}  # fmt: skip
             out["iterates"] = {k: np.asarray(d) for k, d in f["iterates"].items()}
             if "map" in f:

@@ -229,10 +229,12 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
     scen = scenarios_of(spec, cfg)
     n_s = scen.size if scen else 1
     scan = None
+    timings = {"entered": time.perf_counter(), "calls_s": [], "verify_s": []}
     if t.scan:
         x, scan = scan_starts(spec, scen)
     else:
         x = start_points(spec)
+    timings["scan_s"] = time.perf_counter() - timings.pop("entered")
     n_starts, n_par = x.shape
     lo, hi = bounds_in_coords(spec)
     s = structure_of(cfg)
@@ -255,8 +257,10 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
 
     def evaluate(x):
         batch = np.repeat(x, n_s, axis=0) if scen else x  # starts x scenarios, point-major
+        t_call = time.perf_counter()
         vals, jac, metrics = fn(jnp.asarray(batch), run, tables, vectors, cn)
         vals, jac = np.asarray(vals), np.asarray(jac)
+        timings["calls_s"].append(time.perf_counter() - t_call)
         if aircraft is not None:  # its margin on the host, its gradient by the chain rule
             vals, jac = aircraft.assemble(qs, vals, jac)
         status = np.asarray(metrics.status)
@@ -314,7 +318,9 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         best = best_feasible(spec, hist, limits)
         if best is None:
             break
+        t_check = time.perf_counter()
         ok = stable_up_to_delays(spec, best["params"], t.constraints[key], scen)
+        timings["verify_s"].append(time.perf_counter() - t_check)
         stable = bool(ok.all())
         verify_runs += 1
         rounds.append({"limit": limits[key], "params": best["params"], "stable": stable,
@@ -358,7 +364,7 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         best["scenarios"] = scenario_table(spec, scen, hist, best)
     return {"history": hist, "best": best, "calls": len(rows), "starts": n_starts,
             "scan": scan, "limits": limits, "verify_runs": verify_runs,
-            "verify_rounds": rounds, "verify_note": verify_note,
+            "verify_rounds": rounds, "verify_note": verify_note, "timings": timings,
             "scenarios": list(scen.labels) if scen else [],
             "excluded": list(scen.excluded) if scen else []}  # fmt: skip
 
