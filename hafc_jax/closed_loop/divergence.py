@@ -22,6 +22,7 @@ scenario's condition); each call simulates all rows at their delays in one ``sim
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 
 from ._params import default_params, stack_params
@@ -58,9 +59,17 @@ def diverged(cfg, traj, axes=(Q,)):
 
 
 def diverges_at(cfg, rows, delays, axes=(Q,)):
-    """Whether each row (run parameters) diverges at its delay (s): one batch."""
-    ps = [default_params(cfg, delay_s=float(d), **r) for d, r in zip(delays, rows, strict=True)]
-    return diverged(cfg, simulate_batch(cfg, stack_params(ps)), axes)
+    """Whether each row (run parameters) diverges at its delay (s): one batch. Each distinct
+    row's parameters are built once (the searches repeat a row at many delays), its delay set
+    per run; the batch is checked against ``cfg`` (``delay_max_s``) as one."""
+    built, ps = {}, []
+    for d, r in zip(delays, rows, strict=True):
+        key = repr(sorted(r.items()))
+        if key not in built:
+            built[key] = default_params(cfg, delay_s=0.0, **r)
+        base = built[key]
+        ps.append(base._replace(delay_s=jnp.asarray(float(d), base.delay_s.dtype)))
+    return diverged(cfg, simulate_batch(cfg, stack_params(ps, cfg)), axes)
 
 
 def delay_bisection(cfg, rows, iterations=7, lo=1e-4, hi=None, axes=(Q,)):
