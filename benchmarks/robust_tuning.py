@@ -184,7 +184,7 @@ def timed_tune(spec, scen):
             "starts": res["starts"], "limits": res["limits"], "check": chk}  # fmt: skip
 
 
-def run(spec, batch, seed, reference_factor):
+def run(spec, batch, seed, reference_factor, budget_s=None):
     from hafc_jax.tuning.tuner import check, grid_values, scenarios_of, tune
 
     scen = scenarios_of(spec)
@@ -201,7 +201,7 @@ def run(spec, batch, seed, reference_factor):
 
     unverified = spec.model_copy(update={"tune": spec.tune.model_copy(update={"verify": 0})})
     tuner = timed_tune(unverified, scen)
-    budget = tuner["seconds"]
+    budget = budget_s or tuner["seconds"]  # the contenders' budget: the tuner's own time
     out = {
         "tuner": tuner,
         "tuner_verified": timed_tune(spec, scen),
@@ -270,12 +270,16 @@ def main(argv=None):
     )
     ap.add_argument("--out", default=None,
                     help="results JSON (default benchmarks/results/<spec stem>.json)")  # fmt: skip
+    ap.add_argument("--budget-s", type=float, default=None,
+                    help="the contenders' budget, s (default: the tuner's in-process time; "
+                         "e.g. a warm `hafc tune` command's wall-clock)")  # fmt: skip
     ap.add_argument("--reference-runs", type=int, default=0,
                     help="add a reference random search of this many runs to the spec's "
                          "earlier results (--out) and nothing else")  # fmt: skip
     a = ap.parse_args(argv)
     load0 = os.getloadavg()
     name = "robust_tuning" if Path(a.spec) == SPEC else f"robust_tuning_{Path(a.spec).stem}"
+    name += f"_budget{a.budget_s:g}s" if a.budget_s else ""
     a.out = a.out or str(ROOT / "benchmarks" / "results" / f"{name}.json")
     if a.reference_runs:
         t0 = time.perf_counter()
@@ -296,7 +300,7 @@ def main(argv=None):
         res = run(spec, batch=4, seed=a.seed, reference_factor=1.5)
     else:
         res = run(load_tune_spec(a.spec), batch=a.batch, seed=a.seed,
-                  reference_factor=a.reference_factor)  # fmt: skip
+                  reference_factor=a.reference_factor, budget_s=a.budget_s)  # fmt: skip
     res["load_average"] = {"before": load0, "after": os.getloadavg()}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=2, default=float))

@@ -6,8 +6,10 @@ simulation on). What a user waits for, in wall-clock of the commands (each a fre
 caches warm from one run before the timed ones):
 
 - ``hafc tune SPEC`` (the search, the verification and the final check);
-- ``hafc sweep GRID`` over the same box (32 x 32, log Gamma x linear mu) plus ``hafc analyze``
-  of its file (the predicted margins the grid is then filtered with).
+- ``hafc sweep GRID`` over the same box (32 x 32, log Gamma x linear mu) plus ``hafc analyze
+  --no-aircraft`` of its file (the paper's predicted margins the grid is then filtered with:
+  the tuner's constraint; the aircraft-aware margins that ``hafc analyze`` adds by default cost
+  ~50 ms a run and are not this problem's).
 
 The answers are compared on the tuner's own objective and constraint, evaluated for the grid's
 1,024 points in this process (``tuning.tuner.grid_values``: the analysis at every point); the
@@ -32,7 +34,11 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-HAFC = [sys.executable, "-c", "import sys; from hafc_jax.cli.main import main; sys.exit(main())"]
+# the command a user types: the console script (``entry``: JAX's settings, among them one host
+# device per core, made before JAX is imported). ``python -c "from hafc_jax.cli.main import
+# main"`` imports JAX first and runs on one device (and exits ~1 s later); it was this
+# benchmark's harness until 2026-12-24.
+HAFC = [sys.executable, "-c", "import sys; from hafc_jax.cli.main import entry; sys.exit(entry())"]
 OVERRIDES = """[overrides]
 direct = true
 indirect = "none"
@@ -105,7 +111,9 @@ def run(quick: bool, repeats: int, work: Path) -> dict:
                 "--no-progress", "--overwrite"]  # fmt: skip
     sweep_cmd = [*HAFC, "sweep", str(work / "grid.toml"), "-o", str(work / "g.h5"),
                  "--no-progress", "--overwrite"]  # fmt: skip
-    analyze_cmd = [*HAFC, "analyze", str(work / "g.h5")]
+    # the paper's predicted margins (the tuner's constraint); the aircraft's linearised loop
+    # (issue 20, on by default, ~50 ms a run on the host) is not what this problem asks
+    analyze_cmd = [*HAFC, "analyze", str(work / "g.h5"), "--no-aircraft"]
     cold = {"tune_s": _timed(tune_cmd, env), "sweep_s": _timed(sweep_cmd, env),
             "analyze_s": _timed(analyze_cmd, env)}  # fmt: skip
     warm = {"tune_s": [], "sweep_s": [], "analyze_s": []}

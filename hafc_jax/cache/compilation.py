@@ -7,7 +7,7 @@ from pathlib import Path
 from ._paths import cache_dir, cache_enabled
 
 
-def enable_compilation_cache(min_compile_time_s: float = 1.0) -> Path | None:
+def enable_compilation_cache(min_compile_time_s: float = 0.1) -> Path | None:
     """Turn on JAX's persistent compilation cache in ``cache_dir() / "jax"``.
 
     Compiled executables that took at least ``min_compile_time_s`` to compile are written there
