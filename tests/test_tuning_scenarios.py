@@ -338,7 +338,8 @@ def test_hafc_grad_gives_the_tuners_first_iterate_over_the_scenarios(tmp_path, c
 
 def test_the_shipped_tune_specs_parse_from_anywhere(tmp_path, monkeypatch):
     """``sweeps/tune/*.toml`` (kept out of ``sweeps/*.toml``, which ``hafc paper`` runs): each
-    parses from another working directory, its base found above the spec's folder."""
+    parses from another working directory, its base found above the spec's folder; the robust
+    ones keep their scenario set, the one-scenario races (``race_*``) have none."""
     from pathlib import Path
 
     from hafc_jax.tuning.spec import load_tune_spec
@@ -348,4 +349,5 @@ def test_the_shipped_tune_specs_parse_from_anywhere(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     for p in specs:
         spec = load_tune_spec(p)
-        assert Path(spec.base).is_file() and spec.scenarios is not None, p
+        assert Path(spec.base).is_file(), p
+        assert (spec.scenarios is not None) == p.stem.startswith("robust"), p
