@@ -116,13 +116,12 @@ def analyze(
         shapes = ", ".join(f"{n} {v.shape}" for n, v in zip(names, vals, strict=True))
         raise ValueError(f"analyze_batch: the numbers of runs differ ({shapes})") from None
     vals = [np.broadcast_to(v, (n_runs, 3)) for v in vals]
-    p = dict(zip(names, vals, strict=True))
-    inputs = Inputs(**{k: np.ascontiguousarray(p[k]) for k in Inputs._fields})
+    p = {k: np.ascontiguousarray(v) for k, v in zip(names, vals, strict=True)}
+    inputs = Inputs(**{k: p[k] for k in Inputs._fields})
     with jax.default_device(jax.devices("cpu")[0]):  # the analysis runs on the CPU
         g, c, chi, eig, rad, approx, loops = jax.tree_util.tree_map(
-            np.asarray, _analysis_core(law, extra, {k: np.ascontiguousarray(v) for k, v in
-                                                    p.items()})
-        )  # fmt: skip
+            np.asarray, _analysis_core(law, extra, p)
+        )
         m = {k: jax.tree_util.tree_map(np.asarray, margins(*nd)) for k, nd in loops.items()}
     return BatchAnalysis(
         law=law,
@@ -139,8 +138,11 @@ def analyze(
 @functools.partial(jax.jit, static_argnums=(0, 1))
 def _analysis_core(law, extra, p):
     """Everything of ``analyze`` before the margins, as one compiled program per law and batch
-    shape (one executable for the persistent cache, where the eager operations were about a
-    hundred small compilations in every process; the same values bit for bit): the coupling,
+    shape (one executable for the persistent cache, where the eager operations were about 60
+    small compilations in every process). XLA fuses it, so its values are not the eager ones
+    bit for bit: margins, eigenvalues and polynomials within 1e-13 relative on 405 random
+    cases of the paper's laws, the approximations' relative errors (differences of nearly
+    equal numbers) within 7e-10; each row's value does not depend on the batch: the coupling,
     the characteristic polynomial, its exact roots and radius, the law's approximations with
     their errors (fields of ``Approximation`` in order) and the two loops' (num, den)."""
     learn = {k: p[k] for k in ("gamma", "mu", "lam", "r", "alpha0", "alpha1", "gamma_pe")}

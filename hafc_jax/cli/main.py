@@ -139,7 +139,8 @@ def _jax_defaults() -> None:
         os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(path))
         # programs that took >= 0.1 s to compile (JAX's default is 1 s: the analysis' program,
         # the small batches' and the setup's programs were compiled again in every process;
-        # a warm `hafc tune` 15.2 -> 13.4 s, median of 3 interleaved, docs/tuning.md 6b)
+        # a warm `hafc tune`, by hand: 15.2 -> 13.4 s, medians of 3 interleaved, docs/tuning.md
+        # 6b)
         os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.1")
 
 

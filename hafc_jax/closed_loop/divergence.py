@@ -100,16 +100,24 @@ def first_unstable_delay(cfg, rows, scan, iterations=0, axes=(Q,)):
     n, k = len(rows), scan.size
     grid = np.repeat(scan[None], n, 0)
     div = diverges_at(cfg, [r for r in rows for _ in range(k)], grid.ravel(), axes).reshape(n, k)
-    first = np.where(div.any(-1), np.argmax(div, -1), k)
-    lo = np.where(first > 0, scan[np.maximum(first - 1, 0)], 0.0)
-    hi = np.where(first < k, scan[np.minimum(first, k - 1)], np.inf)
-    live = np.isfinite(hi) & (first > 0)
+    lo, hi, live = _grid_bracket(scan, div)
     for _ in range(iterations):
         mid = np.where(live, 0.5 * (lo + hi), 0.0)
         d = diverges_at(cfg, rows, mid, axes)
         hi = np.where(live & d, mid, hi)
         lo = np.where(live & ~d, mid, lo)
     return lo, hi
+
+
+def _grid_bracket(scan, div):
+    """Per row of ``div`` (rows x the ascending ``scan``: diverged): the largest stable delay
+    below the first that diverges (0 where the first does), that first one (inf where none
+    does), and whether the bracket can be narrowed (both ends real)."""
+    k = scan.size
+    first = np.where(div.any(-1), np.argmax(div, -1), k)
+    lo = np.where(first > 0, scan[np.maximum(first - 1, 0)], 0.0)
+    hi = np.where(first < k, scan[np.minimum(first, k - 1)], np.inf)
+    return lo, hi, np.isfinite(hi) & (first > 0)
 
 
 def delay_checks(cfg, rows, scan, iterations=0, limit=None, lo=1e-3, hi=None, axes=(Q,)):
@@ -125,11 +133,8 @@ def delay_checks(cfg, rows, scan, iterations=0, limit=None, lo=1e-3, hi=None, ax
     first = np.concatenate([b_hi[:, None], np.repeat(scan[None], n, 0), np.full((n, 1), limit)], 1)
     div = diverges_at(cfg, [r for r in rows for _ in range(k + 2)], first.ravel(), axes)
     div = np.asarray(div).reshape(n, k + 2)
-    top_div, grid, at_limit = div[:, 0], div[:, 1 : k + 1], div[:, k + 1]
-    idx = np.where(grid.any(-1), np.argmax(grid, -1), k)
-    f_lo = np.where(idx > 0, scan[np.maximum(idx - 1, 0)], 0.0)
-    f_hi = np.where(idx < k, scan[np.minimum(idx, k - 1)], np.inf)
-    live = np.isfinite(f_hi) & (idx > 0)
+    top_div, at_limit = div[:, 0], div[:, k + 1]
+    f_lo, f_hi, live = _grid_bracket(scan, div[:, 1 : k + 1])
     for _ in range(iterations):
         b_mid = np.sqrt(b_lo * b_hi)
         f_mid = np.where(live, 0.5 * (f_lo + f_hi), 0.0)

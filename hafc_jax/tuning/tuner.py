@@ -229,12 +229,12 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
     scen = scenarios_of(spec, cfg)
     n_s = scen.size if scen else 1
     scan = None
-    timings = {"entered": time.perf_counter(), "calls_s": [], "verify_s": []}
+    t_scan = time.perf_counter()
     if t.scan:
         x, scan = scan_starts(spec, scen)
     else:
         x = start_points(spec)
-    timings["scan_s"] = time.perf_counter() - timings.pop("entered")
+    timings = {"scan_s": time.perf_counter() - t_scan, "calls_s": [], "verify_s": []}
     n_starts, n_par = x.shape
     lo, hi = bounds_in_coords(spec)
     s = structure_of(cfg)
@@ -472,10 +472,8 @@ def stable_up_to_delays(
     cfg = check_horizon(config_of(spec, over))
     rows = [scen.row(k) for k in range(scen.size)] if scen else [{}]
     delays = delay_s * np.arange(1, n + 1) / n
-    grid = [(r, d) for r in rows for d in delays]
-    div = divergence.diverges_at(cfg, [r for r, _ in grid], [d for _, d in grid],
-                                 watched_axes(spec))  # fmt: skip
-    return ~np.asarray(div).reshape(len(rows), n).any(-1)
+    _, first_unstable = divergence.first_unstable_delay(cfg, rows, delays, 0, watched_axes(spec))
+    return np.isinf(first_unstable)
 
 
 def _optax(spec, evaluate, record, x, lo, hi, width, its, n_con):
