@@ -96,6 +96,30 @@ def test_the_stored_gradient_gives_the_plain_jits_bytes(cache):
     np.testing.assert_allclose(np.asarray(stored[1])[0], fd, rtol=1e-5)
 
 
+def test_the_analysis_programs_on_disk_give_the_plain_jits_bytes(cache):
+    # analysis.margins._compiled (static: the method) and analysis.batch._analysis_core
+    # (static: the law, its extra parameters) are DiskJits: one stored program per static
+    # combination, each the bytes of jax.jit with the same static arguments
+    import importlib
+
+    margins = importlib.import_module("hafc_jax.analysis.margins")  # the module, not the function
+    batch = importlib.import_module("hafc_jax.analysis.batch")
+    rng = np.random.default_rng(3)
+    num, den = rng.normal(size=(16, 4)), rng.normal(size=(16, 4))
+    den[:, 0] = 1.0
+    for method in ("fast", "eig"):
+        plain = jax.jit(margins._compiled.fn, static_argnums=2)(num, den, method)
+        assert _bitwise(margins._compiled(num, den, method), plain), method
+    n = 8
+    p = {k: np.ascontiguousarray(np.broadcast_to(v, (n, 3))) for k, v in {
+        "kp": 2.0, "ki": 1.0, "gamma": rng.uniform(10, 1e4, (n, 1)), "mu": 0.1, "lam": 1.0,
+        "r": 10.0, "alpha0": 0.3, "alpha1": 0.05, "gamma_pe": 0.2}.items()}  # fmt: skip
+    for law in ("direct", "hybrid_rls"):
+        plain = jax.jit(batch._analysis_core.fn, static_argnums=(0, 1))(law, (), p)
+        assert _bitwise(batch._analysis_core(law, (), p), plain), law
+    assert len(list(cache.glob("*.jaxprog"))) == 4  # two methods, two laws
+
+
 CHILD = """
 import json, sys
 import numpy as np

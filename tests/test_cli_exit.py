@@ -62,16 +62,33 @@ def test_the_entry_point_skips_the_interpreters_teardown_after_the_atexit_handle
         raise Exited
 
     monkeypatch.setattr(cli, "main", lambda: 3)
+    # (this process goes on: its JAX teardown stays registered)
+    monkeypatch.setattr(cli, "_skip_jax_teardown", lambda: order.append(("skip JAX's", None)))
     monkeypatch.setattr(atexit, "_run_exitfuncs", lambda: order.append(("atexit", None)))
     monkeypatch.setattr("os._exit", fake_exit)
     try:
         cli.entry()
     except Exited:
         pass
-    assert order == [("atexit", None), ("os._exit", 3)]
+    assert order == [("skip JAX's", None), ("atexit", None), ("os._exit", 3)]
 
 
 def test_the_exit_code_is_the_commands(tmp_path):
     lines, _, code = _run(["inspect", "missing.h5"], tmp_path / "atexit.txt", tmp_path)
     assert code == 2 and "error" in lines[-1][1]
     assert (tmp_path / "atexit.txt").read_text() == "ran"
+
+
+def test_the_entry_point_leaves_out_jaxs_teardown_handler_only():
+    # JAX's clean_up (its caches cleared, its backends destroyed: memory the OS takes back at
+    # os._exit) is unregistered: after the handlers the backend is still there, as it is not
+    # without the skip; the other handlers run (the marker of the tests above)
+    code = ("import atexit, os, sys, jax, jax._src.xla_bridge as xb\n"
+            "from hafc_jax.cli.main import _skip_jax_teardown\n"
+            "jax.numpy.zeros(1).block_until_ready()\n"
+            "if sys.argv[1] == 'skip': _skip_jax_teardown()\n"
+            "atexit._run_exitfuncs()\n"
+            "print(xb._default_backend is not None); os._exit(0)")  # fmt: skip
+    kept = [subprocess.run([sys.executable, "-c", code, arg], capture_output=True, text=True,
+                           check=True).stdout.strip() for arg in ("skip", "keep")]  # fmt: skip
+    assert kept == ["True", "False"]

@@ -84,6 +84,17 @@ def test_jit_equals_no_jit():
         assert np.max(_rel(getattr(b, name), v)) < 1e-10, name
 
 
+def test_save_every_samples_the_history_only(batch):
+    """The metrics do not depend on ``save_every`` (the history's sampling), byte for byte: the
+    tuner's check reads the metrics of its undelayed run from the delay checks' program
+    (save_every = 1), a different compiled program from the sweep's. Rows with a delay, noise
+    and a diverging rate included."""
+    fine = simulate_batch(CFG.model_copy(update=dict(save_every=1)), stack_params(SETS))
+    assert fine.history.t.shape[1] == 20 * batch.history.t.shape[1]
+    for name, v in batch.metrics._asdict().items():
+        np.testing.assert_array_equal(np.asarray(getattr(fine.metrics, name)), np.asarray(v), name)
+
+
 def test_large_delay_diverges_alone():
     cfg = make_config(
         dict(linear_model="nasa_synthetic", direct=True, duration_s=8.0, save_every=20,

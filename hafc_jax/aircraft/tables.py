@@ -13,6 +13,7 @@ from functools import cache
 from pathlib import Path
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
@@ -84,6 +85,12 @@ def _inertia_matrix(ixx, iyy, izz, ixz, iyz, ixy) -> np.ndarray:
     return np.array([[ixx, -ixy, -ixz], [-ixy, iyy, -iyz], [-ixz, -iyz, izz]])
 
 
+def _device(x, dtype=None):
+    """A host value as a JAX array (``jnp.asarray``'s value and dtype), by one transfer: JAX's
+    ``jnp.asarray`` of a NumPy array compiles a small program per shape (its "stage")."""
+    return jax.device_put(np.asarray(x, dtype))
+
+
 def _mass_table(frame: dict) -> MassTable:
     w0 = frame["weight_lbf"]
     cg0 = np.asarray(frame["cg_ft"])
@@ -105,17 +112,17 @@ def _mass_table(frame: dict) -> MassTable:
                 mask[SURFACE_SEGMENTS.index(name)] = 0.0
         alive.append(mask)
     return MassTable(
-        weight=jnp.asarray(np.array(weights)),
-        cg=jnp.asarray(np.stack(cgs)),
-        inertia=jnp.asarray(np.stack(inertias)),
-        surfaces_alive=jnp.asarray(np.stack(alive)),
+        weight=_device(np.array(weights)),
+        cg=_device(np.stack(cgs)),
+        inertia=_device(np.stack(inertias)),
+        surfaces_alive=_device(np.stack(alive)),
     )
 
 
 def _table(npz, name: str, *axes: str) -> Table:
     return Table(
-        grids=tuple(jnp.asarray(npz[f"{name}.{a}"], dtype=jnp.float64) for a in axes),
-        data=jnp.asarray(npz[f"{name}.data"], dtype=jnp.float64),
+        grids=tuple(_device(npz[f"{name}.{a}"], dtype=np.float64) for a in axes),
+        data=_device(npz[f"{name}.data"], dtype=np.float64),
     )
 
 
@@ -153,7 +160,7 @@ def check_shared_breakpoints(npz) -> None:
 
 def _aero_tables(npz) -> AeroTables:
     check_shared_breakpoints(npz)
-    dmg_alpha = jnp.asarray(npz["dC6_damage.bas.alpha"])
+    dmg_alpha = _device(npz["dC6_damage.bas.alpha"])
     return AeroTables(
         basic=_table(npz, "C6_bas", "alpha", "beta"),
         aileron=_table(npz, "dC6_ail", "alpha", "beta", "ail"),
@@ -163,16 +170,16 @@ def _aero_tables(npz) -> AeroTables:
         pitch_rate=_table(npz, "dC3_q", "alpha", "qhat"),
         yaw_rate=_table(npz, "dC3_r", "alpha", "rhat"),
         damage_basic=Table(
-            grids=(dmg_alpha, jnp.asarray(npz["dC6_damage.bas.beta"])),
-            data=jnp.asarray(_case_leading(npz["dC6_damage.bas.data"], 2, 0.0)),
+            grids=(dmg_alpha, _device(npz["dC6_damage.bas.beta"])),
+            data=_device(_case_leading(npz["dC6_damage.bas.data"], 2, 0.0)),
         ),
         damage_rate_scale=Table(
-            grids=(jnp.asarray(npz["dC6_damage.ddscale.alpha"]),),
-            data=jnp.asarray(_case_leading(npz["dC6_damage.ddscale.data"], 1, 1.0)),
+            grids=(_device(npz["dC6_damage.ddscale.alpha"]),),
+            data=_device(_case_leading(npz["dC6_damage.ddscale.data"], 1, 1.0)),
         ),
         damage_rate_increment=Table(
-            grids=(jnp.asarray(npz["dC6_damage.ddinc.alpha"]),),
-            data=jnp.asarray(_case_leading(npz["dC6_damage.ddinc.data"], 1, 0.0)),
+            grids=(_device(npz["dC6_damage.ddinc.alpha"]),),
+            data=_device(_case_leading(npz["dC6_damage.ddinc.data"], 1, 0.0)),
         ),
     )
 
@@ -180,13 +187,13 @@ def _aero_tables(npz) -> AeroTables:
 def _airframe(frame: dict) -> Airframe:
     eng = frame["engines"]
     return Airframe(
-        wing_area=jnp.asarray(frame["wing_area_ft2"], dtype=jnp.float64),
-        chord=jnp.asarray(frame["mean_chord_ft"], dtype=jnp.float64),
-        span=jnp.asarray(frame["span_ft"], dtype=jnp.float64),
-        moment_reference=jnp.asarray(frame["moment_reference_ft"], dtype=jnp.float64),
-        engine_position=jnp.asarray([eng["left_position_ft"], eng["right_position_ft"]]),
-        engine_angles=jnp.deg2rad(jnp.asarray([eng["left_angles_deg"], eng["right_angles_deg"]])),
-        ram_drag_coef=jnp.asarray(eng["ram_drag_coef"], dtype=jnp.float64),
+        wing_area=_device(frame["wing_area_ft2"], dtype=np.float64),
+        chord=_device(frame["mean_chord_ft"], dtype=np.float64),
+        span=_device(frame["span_ft"], dtype=np.float64),
+        moment_reference=_device(frame["moment_reference_ft"], dtype=np.float64),
+        engine_position=_device([eng["left_position_ft"], eng["right_position_ft"]]),
+        engine_angles=jnp.deg2rad(_device([eng["left_angles_deg"], eng["right_angles_deg"]])),
+        ram_drag_coef=_device(eng["ram_drag_coef"], dtype=np.float64),
     )
 
 

@@ -9,13 +9,13 @@ flattens it into named datasets (``flat.flatten_analysis``); ``analyze_batch`` i
 that flat form, kept for callers of the earlier API.
 """
 
-import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..cache.programs import disk_jit
 from ._precision import check_precision
 from .approximations import REGIMES, exact_radius, relative_errors
 from .coupling import case_of, coupling_of, law_names
@@ -135,7 +135,7 @@ def analyze(
     )
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
+@disk_jit("analysis.batch", static_argnums=(0, 1))  # a warm process neither traces nor lowers
 def _analysis_core(law, extra, p):
     """Everything of ``analyze`` before the margins, as one compiled program per law and batch
     shape (one executable for the persistent cache, where the eager operations were about 60

@@ -32,7 +32,7 @@ from .coupling import case_of
 from .transition import LAWS
 
 
-def _xp(*values):
+def array_module(*values):
     """jax.numpy if any value is a JAX array (or tracer), else NumPy: the PE inputs may come
     from a traced run, so the predicted margins can be differentiated back to it (issue 9)."""
     import jax
@@ -97,7 +97,7 @@ def pe_levels(pe_alpha0, pe_alpha1, pe_gamma, *, gamma_mode: str = DEFAULT_GAMMA
     """
     if gamma_mode not in GAMMA_MODES:
         raise ValueError(f"unknown gamma_mode {gamma_mode!r}; expected one of {GAMMA_MODES}")
-    xp = _xp(pe_alpha0, pe_alpha1, pe_gamma)
+    xp = array_module(pe_alpha0, pe_alpha1, pe_gamma)
     a0, a1, g = (xp.atleast_2d(xp.asarray(v, np.float64)) for v in (pe_alpha0, pe_alpha1, pe_gamma))
     if gamma_mode == "norm":
         g = xp.broadcast_to(xp.sqrt(xp.sum(g**2, axis=-1, keepdims=True)), g.shape)
@@ -125,7 +125,7 @@ def learning_inputs(params: dict, law: str) -> dict:
     if law not in LAWS:
         raise ValueError(f"unknown law {law!r}; expected one of {LAWS}")
     out = _learning_columns(params, ("gamma", "mu", "lam", "r"))
-    xp = _xp(*out.values())
+    xp = array_module(*out.values())
     if law == "indirect":
         out["gamma"] = xp.zeros_like(out["gamma"])
         out["mu"] = xp.zeros_like(out["mu"])
@@ -141,7 +141,7 @@ def learning_inputs(params: dict, law: str) -> dict:
 def _learning_columns(params: dict, keys) -> dict:
     """``params[k]`` (0 where absent) as ``(N, 1)`` columns (scalars stay scalars); a per-axis
     group given by its members (``gamma_p``, ``gamma_q``, ``gamma_r``) as ``(N, 3)``."""
-    xp = _xp(*params.values())
+    xp = array_module(*params.values())
     out = {}
     for k in keys if isinstance(keys, tuple) else sorted(keys):
         members = pnames.AXIS_GROUPS.get(k, ())

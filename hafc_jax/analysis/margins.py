@@ -65,6 +65,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..cache.programs import disk_jit
 from ._poly import pad_to, poly_val
 from ._precision import check_precision
 from ._real_roots import horner, nonnegative_roots, root_bound, sort_ascending
@@ -457,7 +458,7 @@ def reset_trace_counts() -> None:
         TRACE_COUNTS[k] = 0
 
 
-@functools.partial(jax.jit, static_argnums=2)
+@disk_jit("analysis.margins", static_argnums=(2,))  # a warm process neither traces nor lowers
 def _compiled(num, den, method):
     TRACE_COUNTS[method] += 1  # runs at trace time only
     return _margins_core(num, den, method)

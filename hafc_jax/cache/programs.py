@@ -170,6 +170,39 @@ class DiskProgram:
         return bytes(blob), out_tree[0]
 
 
+class DiskJit:
+    """``jax.jit(fn, static_argnums=static_argnums)`` whose programs are kept on disk: one
+    :class:`DiskProgram` per combination of the static arguments (hashable; their ``repr``
+    joins ``name`` in the program's key, so it must name every choice they make)."""
+
+    def __init__(self, fn: Callable, name: str, static_argnums: tuple[int, ...] = ()):
+        self.fn = fn
+        self.name = name
+        self.static_argnums = tuple(static_argnums)
+        self._programs: dict = {}
+        functools.update_wrapper(self, fn)
+
+    def __call__(self, *args):
+        static = tuple(args[i] for i in self.static_argnums)
+        dynamic = tuple(a for i, a in enumerate(args) if i not in self.static_argnums)
+        program = self._programs.get(static)
+        if program is None:
+            program = self._programs[static] = DiskProgram(
+                functools.partial(self._with_static, static), self.name, static
+            )
+        return program(*dynamic)
+
+    def _with_static(self, static, *dynamic):
+        it, st = iter(dynamic), iter(static)
+        n = len(static) + len(dynamic)
+        return self.fn(*(next(st) if i in self.static_argnums else next(it) for i in range(n)))
+
+
+def disk_jit(name: str, static_argnums: tuple[int, ...] = ()):
+    """Decorator: :class:`DiskJit` of the function, kept under ``name``."""
+    return lambda fn: DiskJit(fn, name, static_argnums)
+
+
 class _Stored:
     """A deserialised program: called like the function it was exported from."""
 

@@ -93,14 +93,18 @@ def entry() -> None:
     """The ``hafc`` console script: ``main`` on the command line, then a quick exit.
 
     After the command (its files closed, stdout and stderr flushed) and the ``atexit`` handlers
-    (h5py's, JAX's, Dask's: they still run), the process ends with ``os._exit``: the
-    interpreter's own teardown of every module and object (about 0.9-1.4 s after a sweep on this
-    machine, issue 22: "a sweep's process lingers after printing its summary") frees only
-    memory, which the operating system takes back at once."""
+    (h5py's, Dask's: they still run), the process ends with ``os._exit``: the interpreter's own
+    teardown of every module and object (about 0.9-1.4 s after a sweep on this machine, issue
+    22: "a sweep's process lingers after printing its summary") frees only memory, which the
+    operating system takes back at once. So does JAX's ``clean_up`` handler (it clears JAX's
+    caches and destroys the backends: 0.17 s after a ``hafc tune``), which is left out; its
+    other part, shutting down ``jax.distributed``, has nothing to do here (hafc never starts
+    it)."""
     import atexit
     import os
 
     code = main()
+    _skip_jax_teardown()
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
@@ -108,6 +112,17 @@ def entry() -> None:
             pass
     atexit._run_exitfuncs()
     os._exit(code)
+
+
+def _skip_jax_teardown() -> None:
+    """Take JAX's ``clean_up`` out of the ``atexit`` handlers (``entry``), unless JAX is not
+    imported or ``jax.distributed`` runs (its shutdown is in there)."""
+    import atexit
+
+    api = sys.modules.get("jax._src.api")
+    state = getattr(sys.modules.get("jax._src.distributed"), "global_state", None)
+    if api is not None and getattr(state, "client", None) is None:
+        atexit.unregister(api.clean_up)
 
 
 def _jax_defaults() -> None:

@@ -265,5 +265,6 @@ def _integral(name: str, v):
 def stack_params(params: list[RunParams], config: SimConfig | None = None) -> RunParams:
     """Stack single-run params into a batch (leading axis), checked by ``check_params``
     (delay_s against delay_max_s only given ``config``)."""
-    stacked = RunParams(*(jnp.stack(leaves) for leaves in zip(*params, strict=True)))
+    # stacked in NumPy (exact; no small JAX program compiled per shape), then one transfer
+    stacked = RunParams(*(jnp.asarray(np.stack(leaves)) for leaves in zip(*params, strict=True)))
     return check_params(stacked, config)

@@ -39,8 +39,9 @@ def doublet_end(cfg) -> float:
 def rate_error_derivative(traj, axis=Q):
     """``(t, d omega_e / dt)`` of ``axis`` from a trajectory's history."""
     h = traj.history
-    t = np.asarray(h.t[0])
-    e = np.asarray(h.omega_ref[..., axis] - h.omega[..., axis])
+    t = np.asarray(h.t)[0]
+    e = np.asarray(h.omega_ref)[..., axis] - np.asarray(h.omega)[..., axis]  # NumPy: no
+    # small JAX programs compiled for each batch shape
     return t, np.gradient(e, t[1] - t[0], axis=-1)
 
 

@@ -27,10 +27,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import jax.numpy as jnp
+import numpy as np
 
 from .. import parameters as names
 from ..analysis.coupling import case_of, coupling_of
-from ..analysis.excitation import learning_inputs, pe_levels
+from ..analysis.excitation import array_module, learning_inputs, pe_levels
 from ..analysis.loops import loop_plant_input
 from ..analysis.margins import margins_traced
 from ..closed_loop import STATUS_DIVERGED, STATUS_NONFINITE
@@ -55,19 +56,23 @@ class Objective:
 def failed(metrics):
     """1.0 for a run that left its bounds or went non-finite (not for a trim failure)."""
     st = metrics.status
-    return ((st == STATUS_DIVERGED) | (st == STATUS_NONFINITE)).astype(jnp.float64)
+    return ((st == STATUS_DIVERGED) | (st == STATUS_NONFINITE)).astype(np.float64)
 
 
 def remaining_fraction(metrics, horizon_s: float):
     """(T - t_f)/T of a failed run, 0 for an ok run."""
-    tf = jnp.where(jnp.isfinite(metrics.failure_time_s), metrics.failure_time_s, horizon_s)
-    return failed(metrics) * jnp.clip((horizon_s - tf) / horizon_s, 0.0, 1.0)
+    xp = array_module(metrics.failure_time_s)
+    tf = xp.where(xp.isfinite(metrics.failure_time_s), metrics.failure_time_s, horizon_s)
+    return failed(metrics) * xp.clip((horizon_s - tf) / horizon_s, 0.0, 1.0)
 
 
 def objective_value(objective: Objective, metrics, horizon_s: float):
-    """The objective of one run (or a batch: leaves with a leading axis)."""
-    w = jnp.asarray(objective.ise_weights, jnp.float64)
-    j = jnp.sum(w * metrics.ise, axis=-1)
+    """The objective of one run (or a batch: leaves with a leading axis). JAX arrays (a traced
+    run) give a JAX value; NumPy metrics (a host-side reduction, ``tuner.grid_values``) a NumPy
+    one, with no small JAX programs compiled for it."""
+    xp = array_module(metrics.ise)
+    w = xp.asarray(objective.ise_weights, np.float64)
+    j = xp.sum(w * metrics.ise, axis=-1)
     if objective.effort_weight:
         j = j + objective.effort_weight * metrics.elevator_energy
     if objective.hf_weight:

@@ -145,7 +145,9 @@ def run_rows(cfg, n: int, over: dict | None = None):
     """``n`` rows of the config's run parameters (``over``: per-row overrides, ``(n,)``), built
     as one batch (not one ``default_params`` per row)."""
     run = default_params(cfg, **(over or {}))
-    return run._replace(**{k: jnp.broadcast_to(v, (n,)) for k, v in run._asdict().items()})
+    # broadcast in NumPy (exact; no small JAX program compiled per shape), then one transfer
+    return run._replace(**{k: jnp.asarray(np.broadcast_to(np.asarray(v), (n,)))
+                           for k, v in run._asdict().items()})  # fmt: skip
 
 
 def _run_batch(spec: TuneSpec, cfg, n: int, over: dict | None = None):
@@ -587,19 +589,22 @@ def best_feasible(spec: TuneSpec, hist: dict, limits: dict | None = None) -> dic
     }  # fmt: skip
 
 
-def grid_values(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int = 256, scen=None) -> dict:
+def grid_values(
+    spec: TuneSpec, points: dict[str, np.ndarray], chunk: int = 256, scen=None, over=None
+) -> dict:
     """Forward runs at ``points`` (name -> (M,)): objective, the spec's quantities by the NumPy
     analysis path, status; in chunks of ``chunk`` runs (the last padded: one compile). With
     ``scen`` (``scenarios_of``) every point runs every scenario: the objective is reduced as
     the tuner reduces it, every other quantity is the worst, the status the worst, feasible
     where every scenario is; the per-scenario values are under ``"scenarios"`` (``(M, S)``
-    each, and ``status``)."""
+    each, and ``status``). ``over``: base-config keys for the runs (``check`` sets
+    ``save_every``, which samples the history only: the metrics are the same bytes)."""
     if scen is None:
-        return _grid_rows(spec, points, chunk)
+        return _grid_rows(spec, points, chunk, over)
     m = len(next(iter(points.values())))
     rows = {**{k: np.repeat(np.asarray(v), scen.size) for k, v in points.items()},
             **scen.overrides(m)}  # fmt: skip
-    r = _grid_rows(spec, rows, chunk)
+    r = _grid_rows(spec, rows, chunk, over)
     qs = spec.quantities()
     vs = np.stack([r[q] for q in qs], -1).reshape(m, scen.size, len(qs))
     ss = r["status"].reshape(m, scen.size)
@@ -615,14 +620,14 @@ def grid_values(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int = 256,
             "seconds": r["seconds"], "runs": r["runs"], "scenarios": per}  # fmt: skip
 
 
-def _grid_rows(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int) -> dict:
+def _grid_rows(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int, over=None) -> dict:
     """``grid_values`` of one run per point."""
     from ..analysis import analyze_batch
     from ..analysis.coupling import coupling_of
     from ..analysis.excitation import config_law, learning_inputs, pe_levels
     from .objective import LEARNING_FIELDS
 
-    cfg = config_of(spec)
+    cfg = config_of(spec, over)
     names = list(points)
     m = len(points[names[0]])
     obj = spec.objective()
@@ -637,7 +642,8 @@ def _grid_rows(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int) -> dic
         idx = np.r_[np.arange(a, b), np.full(chunk - (b - a), b - 1)]
         over = {n: np.asarray(points[n])[idx] for n in names}
         batch = run_rows(cfg, chunk, over)
-        met = simulate_batch(cfg, batch).metrics
+        # the metrics on the host: the reductions below run in NumPy (no small JAX programs)
+        met = jax.tree.map(np.asarray, simulate_batch(cfg, batch).metrics)
         sl = slice(0, b - a)
         out["objective"][a:b] = np.asarray(objective_value(obj, met, cfg.duration_s))[sl]
         status[a:b] = np.asarray(met.status)[sl]
@@ -703,7 +709,9 @@ def check(
     ``scenarios`` the table, ``binding`` the scenarios unstable at or below the constraint's
     delay or, where none is, the one with the smallest first unstable delay."""
     pts = {k: np.array([v]) for k, v in params.items()}
-    res = grid_values(spec, pts, 1 if scen is None else scen.size, scen)
+    # with the delay checks' history sampling: their compiled program, one fewer to load
+    # (save_every samples the history only: the metrics are the same bytes, tested)
+    res = grid_values(spec, pts, 1 if scen is None else scen.size, scen, {"save_every": 1})
     per = res.pop("scenarios", None)
     out = {k: float(np.asarray(v).ravel()[0]) for k, v in res.items()
            if k not in ("violation", "feasible", "runs", "seconds")}  # fmt: skip
