@@ -14,7 +14,8 @@ caches warm from one run before the timed ones):
 The answers are compared on the tuner's own objective and constraint, evaluated for the grid's
 1,024 points in this process (``tuning.tuner.grid_values``: the analysis at every point); the
 grid's best feasible point against the tuner's answer (both by the analysis), and both answers
-run at 0.05 s to see which holds in simulation.
+run at 0.05 s to see which holds in simulation. Each warm tune call's fixed cost (``fixed_cost``:
+its wall-clock less its search, from the tune file's ``timings``) is reported beside it.
 
 ``python benchmarks/tune_vs_grid.py [--repeats 3] [--out FILE.json]``; ``--quick``: a
 smoke run (the linear plant, an 8 x 8 grid, one repeat).
@@ -117,8 +118,10 @@ def run(quick: bool, repeats: int, work: Path) -> dict:
     cold = {"tune_s": _timed(tune_cmd, env), "sweep_s": _timed(sweep_cmd, env),
             "analyze_s": _timed(analyze_cmd, env)}  # fmt: skip
     warm = {"tune_s": [], "sweep_s": [], "analyze_s": []}
+    fixed = []
     for _ in range(repeats):  # interleaved, so that a change of the machine's load hits both
         warm["tune_s"].append(_timed(tune_cmd, env))
+        fixed.append(fixed_cost(warm["tune_s"][-1], read_tune(work / "t.h5")["timings"]))
         warm["sweep_s"].append(_timed(sweep_cmd, env))
         warm["analyze_s"].append(_timed(analyze_cmd, env))
     spec = load_tune_spec(work / "tune.toml")
@@ -136,7 +139,23 @@ def run(quick: bool, repeats: int, work: Path) -> dict:
         "tune_over_grid_objective": tune_answer["objective"] / grid["objective"],
         "stable_at_0.05_s": {"tune": _stable(spec, tune_answer["params"]),
                              "grid": _stable(spec, grid["params"])},
+        "tune_fixed_cost": fixed,
+        "tune_fixed_cost_median_s": float(np.median([f["fixed_s"] for f in fixed])),
     }  # fmt: skip
+
+
+def fixed_cost(wall_s: float, timings: dict) -> dict:
+    """Issue 19 item 5's fixed cost of one warm ``hafc tune`` call: its wall-clock less its
+    search, i.e. less every gradient call at the median of the calls after the first (the first
+    also loads the compiled gradient program: that part is fixed cost) and less the verify
+    rounds (the search's own checks). The rest is the start (imports, spec, trims, set-up), the
+    loading of the programs, the final check and the file."""
+    calls = list(timings["calls_s"])
+    later = float(np.median(calls[1:])) if len(calls) > 1 else 0.0
+    search = later * len(calls) + float(sum(timings["verify_s"]))
+    return {"wall_s": wall_s, "fixed_s": wall_s - search, "first_call_s": calls[0],
+            "later_call_median_s": later, "calls": len(calls),
+            "verify_s": float(sum(timings["verify_s"])), "check_s": timings["check_s"]}  # fmt: skip
 
 
 def main(argv=None) -> int:
@@ -160,7 +179,7 @@ def main(argv=None) -> int:
     path.write_text(json.dumps(res, indent=2, default=float) + "\n")
     print(json.dumps({k: res[k] for k in ("warm_median_s", "grid_total_s",
                       "tune_over_grid_wall_clock", "tune_over_grid_objective",
-                      "stable_at_0.05_s")}, indent=2))  # fmt: skip
+                      "stable_at_0.05_s", "tune_fixed_cost_median_s")}, indent=2))  # fmt: skip
     print(f"wrote {path}")
     return 0
 
