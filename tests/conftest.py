@@ -13,15 +13,18 @@ assert jax.config.jax_enable_x64
 # by the tests and the CLI subprocesses they start, never in the user's own cache
 os.environ.setdefault("HAFC_JAX_CACHE_DIR", tempfile.mkdtemp(prefix="hafc-test-cache-"))
 
-# The CLI subprocesses and cluster workers share JAX's persistent compilation cache in that
-# folder; the test process itself never turns it on (the in-process `hafc` calls would), so
-# what it compiles never depends on what a subprocess wrote. (Not the cause of the full-session
-# segfault inside XLA's compiler of 2026-12-18: it recurred with this off; see .ci/run.)
+# JAX's persistent compilation cache in that folder, for the test process as for the CLI
+# subprocesses and cluster workers: tests/run gives its three pytest processes one folder, so
+# a program the first compiles the later ones read back (JAX keys an entry by the program, the
+# compile options and the versions: what is read is what a compilation would make). Turned on
+# once here; the in-process `hafc` calls leave it as it is (the no-op below), so a test's own
+# HAFC_JAX_CACHE_DIR never moves it mid-session.
 import hafc_jax.cache as _cache  # noqa: E402
 import hafc_jax.cache.compilation as _compilation  # noqa: E402
 
 # the real function, for the tests of it (tests/test_aircraft_cache.py)
 REAL_ENABLE_COMPILATION_CACHE = _compilation.enable_compilation_cache
+REAL_ENABLE_COMPILATION_CACHE()
 _cache.enable_compilation_cache = _compilation.enable_compilation_cache = lambda *a, **k: None
 
 # The fault tests' cluster (tests/test_cluster_faults.py and the killed-client test of
