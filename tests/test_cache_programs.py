@@ -107,17 +107,33 @@ def test_the_analysis_programs_on_disk_give_the_plain_jits_bytes(cache):
     rng = np.random.default_rng(3)
     num, den = rng.normal(size=(16, 4)), rng.normal(size=(16, 4))
     den[:, 0] = 1.0
+    # fresh objects (no memory of earlier calls in this process), as _fresh does
+    fresh_margins = programs.DiskJit(margins._compiled.fn, "analysis.margins", (2,))
+    fresh_core = programs.DiskJit(batch._analysis_core.fn, "analysis.batch", (0, 1))
     for method in ("fast", "eig"):
         plain = jax.jit(margins._compiled.fn, static_argnums=2)(num, den, method)
-        assert _bitwise(margins._compiled(num, den, method), plain), method
+        assert _bitwise(fresh_margins(num, den, method), plain), method
     n = 8
     p = {k: np.ascontiguousarray(np.broadcast_to(v, (n, 3))) for k, v in {
         "kp": 2.0, "ki": 1.0, "gamma": rng.uniform(10, 1e4, (n, 1)), "mu": 0.1, "lam": 1.0,
         "r": 10.0, "alpha0": 0.3, "alpha1": 0.05, "gamma_pe": 0.2}.items()}  # fmt: skip
     for law in ("direct", "hybrid_rls"):
         plain = jax.jit(batch._analysis_core.fn, static_argnums=(0, 1))(law, (), p)
-        assert _bitwise(batch._analysis_core(law, (), p), plain), law
+        assert _bitwise(fresh_core(law, (), p), plain), law
     assert len(list(cache.glob("*.jaxprog"))) == 4  # two methods, two laws
+    with pytest.raises(ValueError, match="static_argnums"):
+        programs.DiskJit(batch._analysis_core.fn, "x", (-1,))
+
+
+def test_a_program_for_the_cpu_is_exported_for_the_cpu(monkeypatch):
+    # the analysis and the margins run on the CPU beside a GPU: their arguments on a CPU
+    # device while the default backend is not the CPU name the platform to export for
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    cpu = jax.devices("cpu")[0]
+    assert programs._platform([jax.device_put(np.ones(2), cpu), 3]) == "cpu"
+    assert programs._platform([np.ones(2)]) is None  # NumPy leaves: the default device's
+    monkeypatch.undo()
+    assert programs._platform([jax.device_put(np.ones(2), cpu)]) is None  # a CPU backend
 
 
 CHILD = """

@@ -95,6 +95,18 @@ def test_save_every_samples_the_history_only(batch):
         np.testing.assert_array_equal(np.asarray(getattr(fine.metrics, name)), np.asarray(v), name)
 
 
+def test_stack_params_takes_traced_leaves():
+    # concrete leaves are stacked in NumPy; traced ones (a user's jit or grad over the rates)
+    # still stack
+    def stacked_gamma(g):
+        return stack_params(
+            [default_params(CFG, gamma=g), default_params(CFG, gamma=2 * g)]
+        ).gamma_q
+
+    np.testing.assert_array_equal(np.asarray(jax.jit(stacked_gamma)(3.0)), [3.0, 6.0])
+    np.testing.assert_array_equal(np.asarray(jax.grad(lambda g: stacked_gamma(g).sum())(3.0)), 3.0)
+
+
 def test_large_delay_diverges_alone():
     cfg = make_config(
         dict(linear_model="nasa_synthetic", direct=True, duration_s=8.0, save_every=20,

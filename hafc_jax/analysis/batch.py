@@ -118,9 +118,10 @@ def analyze(
     vals = [np.broadcast_to(v, (n_runs, 3)) for v in vals]
     p = {k: np.ascontiguousarray(v) for k, v in zip(names, vals, strict=True)}
     inputs = Inputs(**{k: p[k] for k in Inputs._fields})
-    with jax.default_device(jax.devices("cpu")[0]):  # the analysis runs on the CPU
+    cpu = jax.devices("cpu")[0]
+    with jax.default_device(cpu):  # the analysis runs on the CPU (its arguments placed there)
         g, c, chi, eig, rad, approx, loops = jax.tree_util.tree_map(
-            np.asarray, _analysis_core(law, extra, p)
+            np.asarray, _analysis_core(law, extra, jax.device_put(p, cpu))
         )
         m = {k: jax.tree_util.tree_map(np.asarray, margins(*nd)) for k, nd in loops.items()}
     return BatchAnalysis(

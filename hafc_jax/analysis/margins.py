@@ -448,7 +448,9 @@ def margins_traced(num, den):
 
 # ---- the host entry point: bucketed batches, the flagged systems recomputed separately
 
-TRACE_COUNTS = {"fast": 0, "eig": 0, "auto": 0}  # traces of the compiled functions below
+# traces of the compiled functions below in this process (a program loaded from the disk cache,
+# ``cache.programs``, is compiled without a trace: it counts in ``programs.STATS["loaded"]``)
+TRACE_COUNTS = {"fast": 0, "eig": 0, "auto": 0}
 
 
 def reset_trace_counts() -> None:

@@ -90,6 +90,20 @@ def _signature(leaves) -> tuple:
     )
 
 
+def _platform(leaves) -> str | None:
+    """``"cpu"`` where JAX's default backend is not the CPU but every JAX array among the
+    arguments is on a CPU device (the analysis and the margins run on the CPU beside a GPU:
+    their program must be exported for it); None (the default backend's platform) otherwise."""
+    import jax
+
+    if jax.default_backend() == "cpu":
+        return None
+    arrays = [x for x in leaves if isinstance(x, jax.Array)]
+    if arrays and all(d.platform == "cpu" for x in arrays for d in x.devices()):
+        return "cpu"
+    return None
+
+
 class DiskProgram:
     """``jax.jit(fn)`` whose traced program is kept on disk (see the module docstring).
 
@@ -113,7 +127,7 @@ class DiskProgram:
         leaves, tree = jax.tree_util.tree_flatten(args)
         if not cache_enabled() or any(isinstance(x, jax.core.Tracer) for x in leaves):
             return self.jitted(*args)
-        sig = (tree, _signature(leaves), jax.default_backend())
+        sig = (tree, _signature(leaves), _platform(leaves) or jax.default_backend())
         call = self._calls.get(sig)
         if call is None:
             with self._lock:  # run_chunked calls from one thread a device
@@ -141,7 +155,7 @@ class DiskProgram:
         if call is not None:
             STATS["loaded"] += 1
             return call
-        stored = self._export(tree, leaves)
+        stored = self._export(tree, leaves, _platform(leaves))
         if stored is None:  # not exportable: the plain jit, traced as ever
             STATS["traced"] += 1
             return self.jitted
@@ -149,7 +163,7 @@ class DiskProgram:
         STATS["exported"] += 1
         return _Stored(*stored)  # this process runs the stored program too: one path
 
-    def _export(self, tree, leaves):
+    def _export(self, tree, leaves, platform: str | None = None):
         import jax
 
         out_tree = []
@@ -162,8 +176,10 @@ class DiskProgram:
 
         specs = [jax.ShapeDtypeStruct(s, d, weak_type=w) for s, d, w in _signature(leaves)]
         try:
-            # for the default backend's platform ("cuda", not jax.default_backend()'s "gpu")
-            exported = jax.export.export(jax.jit(flat))(*specs)
+            # for the arguments' platform: "cpu" (the analysis beside a GPU, ``_platform``),
+            # else the default backend's ("cuda", not jax.default_backend()'s "gpu")
+            platforms = None if platform is None else (platform,)
+            exported = jax.export.export(jax.jit(flat), platforms=platforms)(*specs)
             blob = exported.serialize()
         except Exception:  # noqa: BLE001 - a program export refuses runs traced, as before
             return None
@@ -176,9 +192,12 @@ class DiskJit:
     joins ``name`` in the program's key, so it must name every choice they make)."""
 
     def __init__(self, fn: Callable, name: str, static_argnums: tuple[int, ...] = ()):
+        if any(i < 0 for i in static_argnums) or len(set(static_argnums)) != len(static_argnums):
+            raise ValueError(f"DiskJit: static_argnums must be distinct and >= 0, got "
+                             f"{static_argnums!r}")  # fmt: skip
         self.fn = fn
         self.name = name
-        self.static_argnums = tuple(static_argnums)
+        self.static_argnums = tuple(sorted(static_argnums))
         self._programs: dict = {}
         functools.update_wrapper(self, fn)
 

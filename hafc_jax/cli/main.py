@@ -121,8 +121,9 @@ def _skip_jax_teardown() -> None:
 
     api = sys.modules.get("jax._src.api")
     state = getattr(sys.modules.get("jax._src.distributed"), "global_state", None)
-    if api is not None and getattr(state, "client", None) is None:
-        atexit.unregister(api.clean_up)
+    clean_up = getattr(api, "clean_up", None)  # None if JAX is not imported (or renamed it)
+    if clean_up is not None and getattr(state, "client", None) is None:
+        atexit.unregister(clean_up)
 
 
 def _jax_defaults() -> None:

@@ -262,9 +262,16 @@ def _integral(name: str, v):
     return a
 
 
+def _stack(leaves):
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return jnp.stack(leaves)
+    return jnp.asarray(np.stack(leaves))
+
+
 def stack_params(params: list[RunParams], config: SimConfig | None = None) -> RunParams:
     """Stack single-run params into a batch (leading axis), checked by ``check_params``
     (delay_s against delay_max_s only given ``config``)."""
-    # stacked in NumPy (exact; no small JAX program compiled per shape), then one transfer
-    stacked = RunParams(*(jnp.asarray(np.stack(leaves)) for leaves in zip(*params, strict=True)))
+    # concrete leaves stacked in NumPy (exact; no small JAX program compiled per shape), then
+    # one transfer; traced ones by jnp.stack
+    stacked = RunParams(*(_stack(leaves) for leaves in zip(*params, strict=True)))
     return check_params(stacked, config)

@@ -640,8 +640,8 @@ def _grid_rows(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int, over=N
     for a in range(0, m, chunk):
         b = min(a + chunk, m)
         idx = np.r_[np.arange(a, b), np.full(chunk - (b - a), b - 1)]
-        over = {n: np.asarray(points[n])[idx] for n in names}
-        batch = run_rows(cfg, chunk, over)
+        rows = {n: np.asarray(points[n])[idx] for n in names}
+        batch = run_rows(cfg, chunk, rows)
         # the metrics on the host: the reductions below run in NumPy (no small JAX programs)
         met = jax.tree.map(np.asarray, simulate_batch(cfg, batch).metrics)
         sl = slice(0, b - a)
