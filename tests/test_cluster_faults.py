@@ -25,19 +25,32 @@ from conftest import CLUSTER4_WORKER_TTL_S
 from test_cluster_sweep import (
     BATCH,
     BLOCK,
+    SPEC,
     N,
     backend,  # noqa: F401  (fixtures)
     cluster_sweep,
     ref,  # noqa: F401
-    spec,  # noqa: F401
     wait_idle,
 )
 from test_reliability_sigkill import assert_bitwise_equal
 
 from hafc_jax.io.shards import list_shards, read_shard, shard_dir_for
+from hafc_jax.sweep import loads_spec
 from hafc_jax.sweep.cluster import PROGRESS_TOPIC, ClusterError
 
 N_CHUNKS = N // BATCH  # 12, in 6 blocks (tasks) of 2 chunks
+
+
+@pytest.fixture(scope="module")
+def spec():
+    """test_cluster_sweep's sweep with a 6-s horizon (0.5 s there; ``ref`` and ``backend`` are
+    made from this one), so that a block takes long enough for the faults to land while the
+    sweep runs. The progress events come a block (2 chunks) at a time, and the first wave of
+    4 blocks on the 4 workers ends together: a fault drawn at chunk k <= 8 is sent during the
+    second wave, which at 0.5 s (CI, 2026-12-24, warm caches) was over before the second fault
+    of a test was sent ("sweep ended before fault SIGKILL at chunk 8")."""
+    assert "duration_s = 0.5" in SPEC
+    return loads_spec(SPEC.replace("duration_s = 0.5", "duration_s = 6.0"))
 
 
 def _topics(dask_scheduler):
