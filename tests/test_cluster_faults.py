@@ -43,14 +43,21 @@ N_CHUNKS = N // BATCH  # 12, in 6 blocks (tasks) of 2 chunks
 
 @pytest.fixture(scope="module")
 def spec():
-    """test_cluster_sweep's sweep with a 6-s horizon (0.5 s there; ``ref`` and ``backend`` are
-    made from this one), so that a block takes long enough for the faults to land while the
-    sweep runs. The progress events come a block (2 chunks) at a time, and the first wave of
-    4 blocks on the 4 workers ends together: a fault drawn at chunk k <= 8 is sent during the
-    second wave, which at 0.5 s (CI, 2026-12-24, warm caches) was over before the second fault
-    of a test was sent ("sweep ended before fault SIGKILL at chunk 8")."""
-    assert "duration_s = 0.5" in SPEC
-    return loads_spec(SPEC.replace("duration_s = 0.5", "duration_s = 6.0"))
+    """test_cluster_sweep's sweep (0.5 s): the shard-folder tests' sizes are set for it."""
+    return loads_spec(SPEC)
+
+
+# The SIGKILL tests' sweep: the same with a 60-s horizon (their ``spec``, by module-scoped
+# parametrisation: ``ref`` and ``backend`` follow it). The progress events come a block (2
+# chunks) at a time and the first wave of 4 blocks on the 4 workers ends together, so a fault
+# drawn at chunk 8 is sent during the second wave: at 0.5 s and at 6 s that wave was over
+# before the second fault of test_two_workers_sigkilled_at_random_moments went out (CI,
+# 2026-12-24: "sweep ended before fault SIGKILL at chunk 8").
+assert "duration_s = 0.5" in SPEC
+LONG = pytest.mark.parametrize(
+    "spec", [loads_spec(SPEC.replace("duration_s = 0.5", "duration_s = 60.0"))], ids=["60s"],
+    scope="module",
+)  # fmt: skip
 
 
 def _topics(dask_scheduler):
@@ -164,6 +171,7 @@ def warm(tmp_path_factory, spec, backend, ref, cluster4):  # noqa: F811
     assert_bitwise_equal(out, ref)
 
 
+@LONG
 def test_one_worker_sigkilled_at_a_random_moment(tmp_path, spec, backend, ref, cluster4, warm):  # noqa: F811
     # a worker holding a finished block's result, if one does: Dask recomputes a lost result
     # that the client still holds, which ran a merged block again into a new shard after the
@@ -180,6 +188,7 @@ def test_one_worker_sigkilled_at_a_random_moment(tmp_path, spec, backend, ref, c
     cluster4.wait_for_workers(4, timeout=120)
 
 
+@LONG
 def test_two_workers_sigkilled_at_random_moments(tmp_path, spec, backend, ref, cluster4):  # noqa: F811
     rng = np.random.default_rng(1802)
     out = tmp_path / "two.h5"
