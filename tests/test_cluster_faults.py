@@ -35,7 +35,8 @@ from test_cluster_sweep import (
 from test_reliability_sigkill import assert_bitwise_equal
 
 from hafc_jax.io.shards import list_shards, read_shard, shard_dir_for
-from hafc_jax.sweep import loads_spec
+from hafc_jax.sweep import loads_spec, run_sweep
+from hafc_jax.sweep.backend import closed_loop_backend, prepare
 from hafc_jax.sweep.cluster import PROGRESS_TOPIC, ClusterError
 
 N_CHUNKS = N // BATCH  # 12, in 6 blocks (tasks) of 2 chunks
@@ -47,17 +48,26 @@ def spec():
     return loads_spec(SPEC)
 
 
-# The SIGKILL tests' sweep: the same with a 60-s horizon (their ``spec``, by module-scoped
-# parametrisation: ``ref`` and ``backend`` follow it). The progress events come a block (2
-# chunks) at a time and the first wave of 4 blocks on the 4 workers ends together, so a fault
-# drawn at chunk 8 is sent during the second wave: at 0.5 s and at 6 s that wave was over
-# before the second fault of test_two_workers_sigkilled_at_random_moments went out (CI,
-# 2026-12-24: "sweep ended before fault SIGKILL at chunk 8").
-assert "duration_s = 0.5" in SPEC
-LONG = pytest.mark.parametrize(
-    "spec", [loads_spec(SPEC.replace("duration_s = 0.5", "duration_s = 60.0"))], ids=["60s"],
-    scope="module",
-)  # fmt: skip
+@pytest.fixture(scope="module")
+def long(tmp_path_factory, cluster4):
+    """``(spec, backend, ref)`` of the SIGKILL tests: the same sweep with a 60-s horizon, its
+    single-process reference, and one warm-up sweep as one task (one worker compiles, the
+    others load). The progress events come a block (2 chunks) at a time and the first wave of
+    4 blocks on the 4 workers ends together, so a fault drawn at chunk 8 is sent during the
+    second wave: at 0.5 s and at 6 s that wave was over before the second fault of
+    test_two_workers_sigkilled_at_random_moments went out (CI, 2026-12-24: "sweep ended before
+    fault SIGKILL at chunk 8"). The shard-folder tests keep the 0.5-s sweep (their tmpfs sizes
+    are set for its shards)."""
+    assert "duration_s = 0.5" in SPEC
+    spec = loads_spec(SPEC.replace("duration_s = 0.5", "duration_s = 60.0"))
+    config, params, sim, _ = closed_loop_backend(spec)
+    out = tmp_path_factory.mktemp("long_ref") / "ref.h5"
+    run_sweep(spec, out, config=config, base_params=params, simulate_batch=sim,
+              batch_size=BATCH, progress=False, prepare=prepare(config))  # fmt: skip
+    warm = tmp_path_factory.mktemp("long_warm") / "warm.h5"
+    cluster_sweep(spec, (config, params, sim), warm, cluster4, block_size=N)
+    assert_bitwise_equal(warm, out)
+    return spec, (config, params, sim), out
 
 
 def _topics(dask_scheduler):
@@ -161,18 +171,8 @@ def assert_clean_end(out, ref_path, report, client):  # noqa: F811
     assert_bitwise_equal(out, ref_path)
 
 
-@pytest.fixture(scope="module")
-def warm(tmp_path_factory, spec, backend, ref, cluster4):  # noqa: F811
-    """The sweep once as one task: one worker compiles the batch into the persistent compilation
-    cache, from which the other three (and restarted ones) load it (four compiling at once on
-    two cores took twice as long)."""
-    out = tmp_path_factory.mktemp("warm") / "warm.h5"
-    cluster_sweep(spec, backend, out, cluster4, block_size=N)
-    assert_bitwise_equal(out, ref)
-
-
-@LONG
-def test_one_worker_sigkilled_at_a_random_moment(tmp_path, spec, backend, ref, cluster4, warm):  # noqa: F811
+def test_one_worker_sigkilled_at_a_random_moment(tmp_path, long, cluster4):
+    long_spec, long_backend, long_ref = long
     # a worker holding a finished block's result, if one does: Dask recomputes a lost result
     # that the client still holds, which ran a merged block again into a new shard after the
     # sweep (fixed: the client releases each result before merging its shard)
@@ -180,16 +180,16 @@ def test_one_worker_sigkilled_at_a_random_moment(tmp_path, spec, backend, ref, c
     out = tmp_path / "one.h5"
     plan = [(*kd, signal.SIGKILL, "holding") for kd in draw(rng, 1)]
     with Faults(cluster4, rng, plan) as faults:
-        report = cluster_sweep(spec, backend, out, cluster4)
+        report = cluster_sweep(long_spec, long_backend, out, cluster4)
     print("; ".join(faults.log))
     assert faults.error is None and len(faults.pids) == 1, (faults.error, faults.log)
-    assert_clean_end(out, ref, report, cluster4)
+    assert_clean_end(out, long_ref, report, cluster4)
     assert faults.pids[0] not in set(cluster4.run(os.getpid).values())
     cluster4.wait_for_workers(4, timeout=120)
 
 
-@LONG
-def test_two_workers_sigkilled_at_random_moments(tmp_path, spec, backend, ref, cluster4):  # noqa: F811
+def test_two_workers_sigkilled_at_random_moments(tmp_path, long, cluster4):
+    long_spec, long_backend, long_ref = long
     rng = np.random.default_rng(1802)
     out = tmp_path / "two.h5"
     # The first one a worker holding the job: it was scattered, Dask's memory manager keeps one
@@ -198,10 +198,10 @@ def test_two_workers_sigkilled_at_random_moments(tmp_path, spec, backend, ref, c
     targets = ("job", "any")
     plan = [(*kd, signal.SIGKILL, t) for kd, t in zip(draw(rng, 2), targets, strict=True)]
     with Faults(cluster4, rng, plan) as faults:
-        report = cluster_sweep(spec, backend, out, cluster4)
+        report = cluster_sweep(long_spec, long_backend, out, cluster4)
     print("; ".join(faults.log))
     assert faults.error is None and len(faults.pids) == 2, (faults.error, faults.log)
-    assert_clean_end(out, ref, report, cluster4)
+    assert_clean_end(out, long_ref, report, cluster4)
     assert not set(faults.pids) & set(cluster4.run(os.getpid).values())
     cluster4.wait_for_workers(4, timeout=120)
 
