@@ -9,7 +9,7 @@ ROOT = Path(__file__).resolve().parents[1] / "hafc_jax"
 
 # lowest first; a package may import its own layer's and lower ones (docs/design.md "Layers")
 LAYERS = {
-    "_fields": 0, "linalg3": 0, "_textfile": 0, "host_devices": 0,
+    "_fields": 0, "linalg3": 0, "_textfile": 0, "host_devices": 0, "host_arrays": 0,
     "laws": 1, "parameters": 2, "scenario_set": 3,
     "aircraft": 3, "control": 3, "plant": 4, "cache": 4,
     "analysis": 5, "io": 6, "closed_loop": 6, "tuning": 7, "sweep": 8, "export": 9,

@@ -13,11 +13,10 @@ from functools import cache
 from pathlib import Path
 from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from ..host_arrays import device_array as _device
 from .interp import Table
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data" / "gtm_t2"
@@ -83,12 +82,6 @@ FUEL_INERTIA = (0.001077, 0.002102, 0.001302)
 
 def _inertia_matrix(ixx, iyy, izz, ixz, iyz, ixy) -> np.ndarray:
     return np.array([[ixx, -ixy, -ixz], [-ixy, iyy, -iyz], [-ixz, -iyz, izz]])
-
-
-def _device(x, dtype=None):
-    """A host value as a JAX array (``jnp.asarray``'s value and dtype), by one transfer: JAX's
-    ``jnp.asarray`` of a NumPy array compiles a small program per shape (its "stage")."""
-    return jax.device_put(np.asarray(x, dtype))
 
 
 def _mass_table(frame: dict) -> MassTable:
@@ -192,7 +185,7 @@ def _airframe(frame: dict) -> Airframe:
         span=_device(frame["span_ft"], dtype=np.float64),
         moment_reference=_device(frame["moment_reference_ft"], dtype=np.float64),
         engine_position=_device([eng["left_position_ft"], eng["right_position_ft"]]),
-        engine_angles=jnp.deg2rad(_device([eng["left_angles_deg"], eng["right_angles_deg"]])),
+        engine_angles=_device(np.deg2rad([eng["left_angles_deg"], eng["right_angles_deg"]])),
         ram_drag_coef=_device(eng["ram_drag_coef"], dtype=np.float64),
     )
 

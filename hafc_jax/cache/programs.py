@@ -32,6 +32,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from . import prefetch
 from ._paths import cache_dir, cache_enabled
 
 FORMAT_VERSION = 1
@@ -151,7 +152,7 @@ class DiskProgram:
 
     def _program(self, tree, leaves, sig) -> Callable:
         path = programs_dir() / f"{self.digest(sig)}.jaxprog"
-        call = _load(path)
+        call = prefetch.take(path) or _load(path)  # prefetched by the command's manifest
         if call is not None:
             STATS["loaded"] += 1
             return call
@@ -161,7 +162,7 @@ class DiskProgram:
             return self.jitted
         _write(path, stored)
         STATS["exported"] += 1
-        return _Stored(*stored)  # this process runs the stored program too: one path
+        return _Stored(*stored, path=path)  # this process runs the stored program too: one path
 
     def _export(self, tree, leaves, platform: str | None = None):
         import jax
@@ -184,6 +185,20 @@ class DiskProgram:
         except Exception:  # noqa: BLE001 - a program export refuses runs traced, as before
             return None
         return bytes(blob), out_tree[0]
+
+
+def start_prefetch(command: str, argv: list[str]) -> str:
+    """Prepare, in the background, the programs ``hafc COMMAND ARGV`` called last time
+    (:mod:`.prefetch`); returns the key to pass to :func:`finish_prefetch` when it succeeds."""
+    prefetch.reset()  # an in-process caller's earlier command records nothing for this one
+    key = prefetch.command_key(command, argv, package_digest())
+    prefetch.start(key, programs_dir(), _load)
+    return key
+
+
+def finish_prefetch(key: str) -> None:
+    """The command succeeded: its programs are the manifest of ``key``."""
+    prefetch.finish(key, programs_dir())
 
 
 class DiskJit:
@@ -223,22 +238,79 @@ def disk_jit(name: str, static_argnums: tuple[int, ...] = ()):
 
 
 class _Stored:
-    """A deserialised program: called like the function it was exported from."""
+    """A deserialised program: called like the function it was exported from. Each new
+    placement of its arguments (their devices) is recorded for the command's prefetch
+    manifest (:mod:`.prefetch`); :meth:`prepare` compiles it for a recorded one ahead of the
+    call."""
 
-    def __init__(self, blob: bytes, out_tree):
+    def __init__(self, blob: bytes, out_tree, path: Path | None = None):
         import jax
 
         self._call = jax.jit(jax.export.deserialize(bytearray(blob)).call)
         self._out_tree = out_tree
+        self._path = path
+        self._placements: set = set()
 
     def __call__(self, *args):
         import jax
 
         leaves = jax.tree_util.tree_leaves(args)
+        if self._path is not None:
+            placement = _placement(leaves)
+            if placement is not None and placement not in self._placements:
+                self._placements.add(placement)
+                prefetch.record(self._path, placement)
         return jax.tree_util.tree_unflatten(self._out_tree, self._call(*leaves))
+
+    def prepare(self, placement) -> bool:
+        """Compile for a recorded placement (``_placement``'s tuple, as the manifest holds it),
+        as the call with such arguments would: JAX keeps the executable for that call. False
+        where a device of it is not here."""
+        import jax
+        import numpy as np
+
+        devices = {d.id: d for d in jax.devices()}
+        args = []
+        for shape, dtype, weak, kind, device in placement:
+            shape = tuple(shape)
+            if kind == "numpy":
+                args.append(np.zeros(shape, dtype))
+                continue
+            sharding = None
+            if kind == "committed":
+                if device not in devices:
+                    return False
+                sharding = jax.sharding.SingleDeviceSharding(devices[device])
+            args.append(jax.ShapeDtypeStruct(shape, dtype, weak_type=weak, sharding=sharding))
+        self._call.lower(*args).compile()
+        return True
 
     def _cache_size(self) -> int:
         return self._call._cache_size()
+
+
+def _placement(leaves) -> tuple | None:
+    """Each argument's (shape, dtype, weak type, kind, device id), kind "numpy", "committed"
+    (to its device) or "uncommitted" (JAX's default device); None where an argument is
+    neither a NumPy nor a single-device JAX array (nothing is recorded for it)."""
+    import jax
+    import numpy as np
+
+    out = []
+    for x in leaves:
+        if isinstance(x, np.ndarray):
+            out.append((x.shape, x.dtype.name, False, "numpy", None))
+        elif isinstance(x, jax.Array):
+            devices = x.devices()
+            if len(devices) != 1:
+                return None
+            committed = bool(getattr(x, "_committed", True))
+            out.append((x.shape, x.dtype.name, bool(x.weak_type),
+                        "committed" if committed else "uncommitted",
+                        next(iter(devices)).id if committed else None))  # fmt: skip
+        else:
+            return None
+    return tuple(out)
 
 
 def _load(path: Path) -> _Stored | None:
@@ -247,7 +319,7 @@ def _load(path: Path) -> _Stored | None:
     try:
         with path.open("rb") as f:
             blob, out_tree = pickle.load(f)
-        return _Stored(blob, out_tree)  # deserialises: a damaged file is refused here
+        return _Stored(blob, out_tree, path)  # deserialises: a damaged file is refused here
     except FileNotFoundError:
         return None
     except Exception:  # noqa: BLE001 - damaged or foreign: traced again and rewritten

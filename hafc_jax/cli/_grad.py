@@ -60,7 +60,7 @@ def run(args) -> int:
 
     from ..closed_loop import ConfigError
     from ..tuning import closed_loop, evaluate
-    from ..tuning.gradient import to_params
+    from ..tuning.gradient import params_of
     from ..tuning.tuner import config_of, run_rows, scan_starts, scenarios_of, start_points
     from .errors import UserError
 
@@ -72,7 +72,7 @@ def run(args) -> int:
         raise UserError(str(exc)) from None
     # the points `hafc tune` would start from: the scan's best where the spec has one
     x = scan_starts(spec, scen)[0] if spec.tune.scan else start_points(spec)
-    p = np.asarray(to_params(x, spec.coords))
+    p = params_of(x, spec.coords)
     rows = np.repeat(p, scen.size, 0) if scen else p
     qs = spec.quantities()
     traced = closed_loop.traced_quantities(qs)  # the aircraft loop's margin: its couplings

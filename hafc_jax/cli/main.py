@@ -66,9 +66,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     _jax_defaults()
+    key = _prefetch(args.command, sys.argv[1:] if argv is None else list(argv))
     try:
         code = int(args.func(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, not at exit
+        if key is not None and code == 0:
+            from hafc_jax.cache.programs import finish_prefetch
+
+            finish_prefetch(key)
         return code
     except BrokenPipeError:
         # `hafc inspect f.h5 | head`: the reader has gone; stop quietly (128 + SIGPIPE, as a
@@ -87,6 +92,23 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"hafc {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+# commands whose stored programs are prepared in the background from the manifest of their
+# last run with the same arguments (hafc_jax/cache/prefetch.py)
+PREFETCHED = ("simulate", "sweep", "analyze", "grad", "tune", "study", "paper")
+
+
+def _prefetch(command: str, argv: list[str]) -> str | None:
+    """Start preparing the programs this command called last time (its manifest's key, None
+    for a command that compiles nothing of its own or with the caches off)."""
+    from hafc_jax.cache import cache_enabled
+
+    if command not in PREFETCHED or not cache_enabled():
+        return None
+    from hafc_jax.cache.programs import start_prefetch
+
+    return start_prefetch(command, argv)
 
 
 def entry() -> None:

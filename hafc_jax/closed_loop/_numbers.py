@@ -97,7 +97,9 @@ def _condition(tr0, trd, lin0, lind, rho) -> ConditionNumbers:
 def _density(altitude_ft) -> np.ndarray:
     from ..aircraft.atmosphere import atmosphere
 
-    return np.asarray(atmosphere(jnp.asarray(altitude_ft, jnp.float64)).density)
+    # in NumPy (the same arithmetic on float64 scalars: equal bit for bit to JAX's eager
+    # operations, tests/test_host_arrays.py), not five small XLA programs per process
+    return np.asarray(atmosphere(np.float64(altitude_ft)).density)
 
 
 def _one_condition(e: float, a: float, k: int) -> ConditionNumbers:

@@ -13,6 +13,7 @@ Nothing here is static: the jit cache key is ``Structure`` alone (``_structure.p
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -21,6 +22,7 @@ import numpy as np
 from jax import Array
 
 from .. import parameters as names
+from ..host_arrays import device_array
 from ._config import ConfigError, SimConfig
 
 RunParams = NamedTuple(  # noqa: UP014 - the fields come from the one list in parameters.py
@@ -124,13 +126,13 @@ class VectorLeaves(NamedTuple):
 
 
 def vector_leaves(config: SimConfig) -> VectorLeaves:
-    f = jnp.asarray
+    f = functools.partial(device_array, dtype=np.float64)
     return VectorLeaves(
-        position_limit=f(config.position_limit, dtype=jnp.float64),
-        rate_limit=f(config.rate_limit, dtype=jnp.float64),
-        multisine_amplitude=f(config.multisine_amplitude, dtype=jnp.float64),
-        multisine_freqs_hz=f(config.multisine_freqs_hz, dtype=jnp.float64),
-        pe_window=f(config.pe_window_s, dtype=jnp.float64),
+        position_limit=f(config.position_limit),
+        rate_limit=f(config.rate_limit),
+        multisine_amplitude=f(config.multisine_amplitude),
+        multisine_freqs_hz=f(config.multisine_freqs_hz),
+        pe_window=f(config.pe_window_s),
     )
 
 
@@ -243,7 +245,7 @@ def default_params(config: SimConfig, **overrides: Any) -> RunParams:
         v = overrides.get(name, config.run_value(name))
         if names.FIELDS[name].integer:
             v = _integral(name, v)
-        vals[name] = jnp.asarray(v, dtype=_dtype(name))
+        vals[name] = device_array(v, _dtype(name))
     return check_params(RunParams(**vals), config)
 
 
@@ -265,7 +267,7 @@ def _integral(name: str, v):
 def _stack(leaves):
     if any(isinstance(x, jax.core.Tracer) for x in leaves):
         return jnp.stack(leaves)
-    return jnp.asarray(np.stack(leaves))
+    return device_array(np.stack(leaves))
 
 
 def stack_params(params: list[RunParams], config: SimConfig | None = None) -> RunParams:

@@ -22,7 +22,6 @@ scenario's condition); each call simulates all rows at their delays in one ``sim
 
 from __future__ import annotations
 
-import jax.numpy as jnp
 import numpy as np
 
 from ._params import default_params, stack_params
@@ -69,7 +68,7 @@ def diverges_at(cfg, rows, delays, axes=(Q,)):
         if key not in built:
             built[key] = default_params(cfg, delay_s=0.0, **r)
         base = built[key]
-        ps.append(base._replace(delay_s=jnp.asarray(float(d), base.delay_s.dtype)))
+        ps.append(base._replace(delay_s=np.asarray(float(d), base.delay_s.dtype)))  # host: stacked
     return diverged(cfg, simulate_batch(cfg, stack_params(ps, cfg)), axes)
 
 

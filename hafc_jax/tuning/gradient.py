@@ -40,6 +40,7 @@ from ..closed_loop import (
     run_condition,
     structure,
 )
+from ..host_arrays import device_array
 from .objective import MARGIN_QUANTITIES, QUANTITIES, Objective, law_of
 
 MODES = ("auto", "forward", "reverse")
@@ -82,6 +83,16 @@ def to_params(x, coords: tuple[str, ...]):
     """Run-parameter values from coordinates ``x (..., n)``."""
     cols = [jnp.exp(x[..., i]) if c == "log" else x[..., i] for i, c in enumerate(coords)]
     return jnp.stack(cols, -1)
+
+
+def params_of(x, coords: tuple[str, ...]) -> np.ndarray:
+    """``to_params`` of host coordinates, as NumPy, through one jitted program (its eager
+    operations compile one small program each, in every process); the eager operations' bytes
+    (tests/test_host_arrays.py)."""
+    return np.asarray(_to_params_jit(device_array(x, np.float64), tuple(coords)))
+
+
+_to_params_jit = jax.jit(to_params, static_argnums=1)
 
 
 def to_coords(p, coords: tuple[str, ...]):

@@ -57,9 +57,10 @@ from ..closed_loop import (
     stack_params,
 )
 from ..closed_loop import structure as structure_of
+from ..host_arrays import device_array
 from . import closed_loop
 from . import scenarios as robust
-from .gradient import gradient_function, to_coords, to_params
+from .gradient import gradient_function, params_of, to_coords
 from .objective import MARGIN_AXES, objective_value
 from .spec import TuneSpec, constraint_quantity, violation
 
@@ -146,7 +147,7 @@ def run_rows(cfg, n: int, over: dict | None = None):
     as one batch (not one ``default_params`` per row)."""
     run = default_params(cfg, **(over or {}))
     # broadcast in NumPy (exact; no small JAX program compiled per shape), then one transfer
-    return run._replace(**{k: jnp.asarray(np.broadcast_to(np.asarray(v), (n,)))
+    return run._replace(**{k: device_array(np.broadcast_to(np.asarray(v), (n,)))
                            for k, v in run._asdict().items()})  # fmt: skip
 
 
@@ -204,7 +205,7 @@ def scan_starts(spec: TuneSpec, scen=None) -> tuple[np.ndarray, dict]:
     c = (np.arange(m) + 0.5) / m
     u = np.stack(np.meshgrid(*([c] * n), indexing="ij"), -1).reshape(-1, n)
     xs = lo + (hi - lo) * u
-    p = np.asarray(to_params(jnp.asarray(xs), spec.coords))
+    p = params_of(xs, spec.coords)
     res = grid_values(spec, {k: p[:, i] for i, k in enumerate(spec.names)}, len(xs), scen)
     ok = res["status"] == 0
     J = res["objective"]
@@ -260,7 +261,7 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
     def evaluate(x):
         batch = np.repeat(x, n_s, axis=0) if scen else x  # starts x scenarios, point-major
         t_call = time.perf_counter()
-        vals, jac, metrics = fn(jnp.asarray(batch), run, tables, vectors, cn)
+        vals, jac, metrics = fn(device_array(batch), run, tables, vectors, cn)
         vals, jac = np.asarray(vals), np.asarray(jac)
         timings["calls_s"].append(time.perf_counter() - t_call)
         if aircraft is not None:  # its margin on the host, its gradient by the chain rule
@@ -290,7 +291,7 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         feasible = ok & np.all(g <= 0, axis=-1)
         J = vals[:, 0]
         row = dict(
-            iteration=it, x=x.copy(), params=np.asarray(to_params(jnp.asarray(x), spec.coords)),
+            iteration=it, x=x.copy(), params=params_of(x, spec.coords),
             objective=J, quantities=vals, violation=g, lagrangian=lagr,
             grad_norm=np.linalg.norm(grad, axis=-1), status=status, feasible=feasible,
             multipliers=lam.copy(), seconds=time.perf_counter() - t0, **per_scenario,
@@ -683,7 +684,7 @@ def objective_map(spec: TuneSpec, n: int) -> dict:
     lo, hi = bounds_in_coords(spec)
     axes = [np.linspace(lo[i], hi[i], n) for i in range(2)]
     X, Y = np.meshgrid(*axes, indexing="ij")
-    p = np.asarray(to_params(jnp.asarray(np.stack([X.ravel(), Y.ravel()], -1)), spec.coords))
+    p = params_of(np.stack([X.ravel(), Y.ravel()], -1), spec.coords)
     res = grid_values(spec, {spec.names[0]: p[:, 0], spec.names[1]: p[:, 1]},
                       scen=scenarios_of(spec))  # fmt: skip
     res.pop("scenarios", None)
