@@ -20,7 +20,11 @@ enable_compilation_cache(0.0)
 mode, key = sys.argv[1], "test-key"
 
 def fn(x, y, z):
-    return {"a": jnp.sin(x) * y.sum() + z[0], "b": jnp.cumsum(y)}
+    # the output's class is the package's: a stored file must not import it (the prefetch
+    # thread reads files while the command imports; below: not imported by the prefetch)
+    from hafc_jax.aircraft.atmosphere import Atmosphere
+
+    return Atmosphere(jnp.sin(x) * y.sum() + z[0], jnp.cumsum(y), z)
 
 prog = programs.DiskProgram(fn, "tests.prefetch", "v1")
 dev = jax.devices()
@@ -33,6 +37,7 @@ calls = [
 if mode.startswith("prefetch"):  # "prefetch_none": the manifest is not readable
     assert prefetch.start(key, programs.programs_dir(), programs._load) == (mode == "prefetch")
     assert prefetch.ready(120)
+    assert "hafc_jax.aircraft.atmosphere" not in sys.modules
 events = []
 jax.monitoring.register_event_listener(lambda name, **kw: events.append(name))
 jax.monitoring.register_event_duration_secs_listener(
@@ -41,8 +46,8 @@ outs = [prog(*c) for c in calls]
 compiles = [e for e in events if e in ("/jax/compilation_cache/compile_requests_use_cache",
                                        "/jax/core/compile/backend_compile_duration")]
 plain = [jax.jit(fn)(*c) for c in calls]
-same = all(np.asarray(o[k]).tobytes() == np.asarray(p[k]).tobytes()
-           for o, p in zip(outs, plain) for k in ("a", "b"))
+same = all(type(o) is type(p) and np.asarray(u).tobytes() == np.asarray(v).tobytes()
+           for o, p in zip(outs, plain) for u, v in zip(o, p))
 if mode == "record":
     prefetch.finish(key, programs.programs_dir())
 print(json.dumps({"compiles": len(compiles), "same": same, "stats": programs.STATS}))

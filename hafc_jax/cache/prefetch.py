@@ -119,7 +119,10 @@ def start(key: str, folder: Path, load: Callable) -> bool:
         _stop.clear()
         _entries.clear()
         _entries.update({f: _Entry(p) for f, p in by_file.items()})
-    import jax  # noqa: F401 - here, not in the thread: the two never import JAX at once
+    # here, not in the thread: the two threads never import one module at once (the
+    # stored files import nothing else: programs.FORMAT_VERSION 2)
+    import jax  # noqa: F401
+    import jax.export  # noqa: F401
 
     threading.Thread(target=_prepare_all, args=(folder, load), name="hafc-prefetch",
                      daemon=True).start()  # fmt: skip

@@ -35,7 +35,9 @@ from typing import Any
 from . import prefetch
 from ._paths import cache_dir, cache_enabled
 
-FORMAT_VERSION = 1
+# 2: the output tree pickled apart (bytes in the file's pickle), so that reading a file imports
+# nothing of the package (the prefetch thread reads it while the command imports)
+FORMAT_VERSION = 2
 _PACKAGE_DIR = Path(__file__).resolve().parents[1]
 # JAX settings that change what a function traces to (the rest change compilation only, which
 # the compilation cache keys itself)
@@ -247,7 +249,7 @@ class _Stored:
         import jax
 
         self._call = jax.jit(jax.export.deserialize(bytearray(blob)).call)
-        self._out_tree = out_tree
+        self._out_tree = out_tree  # a treedef, or its pickle (unpickled at the first call)
         self._path = path
         self._placements: set = set()
 
@@ -260,6 +262,8 @@ class _Stored:
             if placement is not None and placement not in self._placements:
                 self._placements.add(placement)
                 prefetch.record(self._path, placement)
+        if isinstance(self._out_tree, bytes):  # its classes are the caller's: imported
+            self._out_tree = pickle.loads(self._out_tree)
         return jax.tree_util.tree_unflatten(self._out_tree, self._call(*leaves))
 
     def prepare(self, placement) -> bool:
@@ -276,6 +280,9 @@ class _Stored:
             if kind == "numpy":
                 args.append(np.zeros(shape, dtype))
                 continue
+            if kind == "scalar":  # a NumPy scalar, or a Python one (its type's name)
+                args.append(_PY_SCALARS[dtype] if dtype in _PY_SCALARS else np.dtype(dtype).type(0))
+                continue
             sharding = None
             if kind == "committed":
                 if device not in devices:
@@ -289,10 +296,14 @@ class _Stored:
         return self._call._cache_size()
 
 
+_PY_SCALARS = {"bool": False, "int": 0, "float": 0.0, "complex": 0j}
+
+
 def _placement(leaves) -> tuple | None:
-    """Each argument's (shape, dtype, weak type, kind, device id), kind "numpy", "committed"
-    (to its device) or "uncommitted" (JAX's default device); None where an argument is
-    neither a NumPy nor a single-device JAX array (nothing is recorded for it)."""
+    """Each argument's (shape, dtype, weak type, kind, device id), kind "numpy", "scalar" (a
+    NumPy scalar, dtype its dtype, or a Python one, dtype its type's name), "committed" (to its
+    device) or "uncommitted" (JAX's default device); None where an argument is none of these
+    (nothing is recorded for it)."""
     import jax
     import numpy as np
 
@@ -300,6 +311,10 @@ def _placement(leaves) -> tuple | None:
     for x in leaves:
         if isinstance(x, np.ndarray):
             out.append((x.shape, x.dtype.name, False, "numpy", None))
+        elif isinstance(x, np.generic):
+            out.append(((), x.dtype.name, False, "scalar", None))
+        elif type(x).__name__ in _PY_SCALARS and type(x) in (bool, int, float, complex):
+            out.append(((), type(x).__name__, True, "scalar", None))
         elif isinstance(x, jax.Array):
             devices = x.devices()
             if len(devices) != 1:
@@ -318,7 +333,9 @@ def _load(path: Path) -> _Stored | None:
     file is the user's own cache, written by this module)."""
     try:
         with path.open("rb") as f:
-            blob, out_tree = pickle.load(f)
+            blob, out_tree = pickle.load(f)  # bytes, bytes: no class to import
+        if not isinstance(blob, bytes) or not isinstance(out_tree, bytes):
+            return None
         return _Stored(blob, out_tree, path)  # deserialises: a damaged file is refused here
     except FileNotFoundError:
         return None
@@ -331,7 +348,9 @@ def _write(path: Path, stored) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
         with os.fdopen(fd, "wb") as f:
-            pickle.dump(stored, f, protocol=pickle.HIGHEST_PROTOCOL)
+            blob, out_tree = stored
+            tree = pickle.dumps(out_tree, protocol=pickle.HIGHEST_PROTOCOL)
+            pickle.dump((blob, tree), f, protocol=pickle.HIGHEST_PROTOCOL)
         os.replace(tmp, path)  # atomic: a reader sees the old file, the new one or none
     except OSError:  # an unwritable cache folder costs the cache, nothing else
         pass

@@ -61,17 +61,18 @@ def run(args: argparse.Namespace) -> int:
 
     from ..closed_loop import (
         ConfigError,
-        build,
+        check_trim,
         default_params,
         load_config,
         parse_overrides,
         simulate,
     )
-    from ..plotting import OutputPathError, check_output
     from ..sweep.budget import BudgetError, check_horizon_overrides, check_simulation
     from .errors import UserError
 
     if args.plot is not None:
+        from ..plotting import OutputPathError, check_output  # matplotlib: only for a plot
+
         try:
             check_output(Path(args.plot))  # before anything runs
         except OutputPathError as exc:
@@ -92,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         config = load_config(args.config, overrides, parse_strings=False)
         check_simulation(config)  # the history against the memory cap, before anything runs
         params = default_params(config)
-        build(config)  # trim and linearise here: a BuildError (a ConfigError) is a user error
+        check_trim(config)  # trim and linearise here: a BuildError (a ConfigError) is a user error
     except (ConfigError, BudgetError) as exc:
         raise UserError(str(exc)) from None
     traj = simulate(config, params)

@@ -9,6 +9,7 @@
 from ._build import BuildError as BuildError
 from ._build import Built as Built
 from ._build import build as build
+from ._build import check_trim as check_trim
 from ._config import ConfigError as ConfigError
 from ._config import SimConfig as SimConfig
 from ._config import load_config as load_config

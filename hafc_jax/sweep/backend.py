@@ -45,15 +45,16 @@ def closed_loop_backend(spec: SweepSpec, spec_path: str | Path | None = None):
 
 
 def prepare(config):
-    """A callable that builds the plant/model once, eagerly (the closed loop caches it), so that
-    the runner's shape probe does not trace the build (trim, linearisation). run_sweep calls it
-    only when something is to be simulated: redrawing a finished sweep costs no trim."""
+    """A callable that trims and linearises the config's condition once, eagerly (the closed
+    loop caches it), so that the runner's shape probe does not trace the trim, and refuses a
+    condition that does not trim. run_sweep calls it only when something is to be simulated:
+    redrawing a finished sweep costs no trim."""
 
     def build_now():
-        from hafc_jax.closed_loop import BuildError, build
+        from hafc_jax.closed_loop import BuildError, check_trim
 
         try:
-            build(config)
+            check_trim(config)
         except BuildError as exc:  # e.g. "GTM trim did not converge at ..."
             raise SpecError(f"cannot build the plant for this config: {_one_line(exc)}") from None
 
