@@ -33,13 +33,14 @@ SCRIPTS = (
     ("cluster_scaling", "Dask sweep scaling"),
     ("cluster_faults", "10^5 combinations on local:2, two worker kills: RSS, bitwise equality"),
     ("report_load", "hafc report: page size and load time in headless Chromium"),
+    ("start_time", "hafc simulate and hafc tune: first and warm starts (against --baseline)"),
 )
 NO_QUICK = ("gradient_cost",)
 # scripts that write results: in quick mode their --out goes to a temporary folder, so that a
 # smoke run never overwrites the committed results (float32 writes none then)
 WRITES = ("gtm_throughput", "device_scaling", "margins_speed", "sweep_throughput", "tuning_study",
           "robust_tuning", "tune_vs_grid", "cluster_scaling", "cluster_faults",
-          "report_load")  # fmt: skip
+          "report_load", "start_time")  # fmt: skip
 
 
 def main(argv=None) -> int:

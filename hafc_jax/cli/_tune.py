@@ -141,6 +141,9 @@ def run(args) -> int:
         if spec.tune.map and len(spec.names) == 2:
             w.write_map(objective_map(spec, spec.tune.map))
         timings["process_s"] = process_seconds()  # up to the file's last write
+        first = timings.pop("first_call_end_perf", None)
+        if timings["process_s"] is not None and first is not None:  # since the process started
+            timings["first_call_ends_s"] = timings["process_s"] - (time.perf_counter() - first)
         w.write_json("timings", timings)
     if args.json:
         print(json.dumps(summary, indent=2, default=float))

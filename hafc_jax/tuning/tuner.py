@@ -264,6 +264,7 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
         vals, jac, metrics = fn(device_array(batch), run, tables, vectors, cn)
         vals, jac = np.asarray(vals), np.asarray(jac)
         timings["calls_s"].append(time.perf_counter() - t_call)
+        timings.setdefault("first_call_end_perf", time.perf_counter())  # the CLI's "since start"
         if aircraft is not None:  # its margin on the host, its gradient by the chain rule
             vals, jac = aircraft.assemble(qs, vals, jac)
         status = np.asarray(metrics.status)
