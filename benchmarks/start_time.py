@@ -42,8 +42,12 @@ TUNE_SPEC = ROOT / "sweeps" / "tune" / "race_direct_2p.toml"
 
 
 def _run(argv: list[str], env: dict) -> tuple[float, str]:
+    # from the cache folder's parent: ``python -c`` puts the working directory first on the
+    # path, and a checkout's own hafc_jax there would shadow the baseline's
+    cwd = Path(env["HAFC_JAX_CACHE_DIR"]).parent
     t = time.perf_counter()
-    p = subprocess.run([*HAFC, *argv], env=env, capture_output=True, text=True, timeout=1800)
+    p = subprocess.run([*HAFC, *argv], env=env, capture_output=True, text=True, timeout=1800,
+                       cwd=cwd)  # fmt: skip
     wall = time.perf_counter() - t
     if p.returncode != 0:
         raise SystemExit(f"hafc {' '.join(argv[:2])} failed:\n{p.stderr[-2000:]}")
@@ -71,6 +75,14 @@ def _side(name: str, work: Path, pythonpath: list[str]) -> dict:
     return env
 
 
+def _package(env: dict) -> str:
+    """Where a side's ``hafc_jax`` comes from (the check that the baseline is the baseline)."""
+    p = subprocess.run([sys.executable, "-c", "import hafc_jax, ml_dtypes; print(hafc_jax."
+                        "__file__, ml_dtypes.__version__)"], env=env, capture_output=True,
+                       text=True, cwd=Path(env["HAFC_JAX_CACHE_DIR"]).parent)  # fmt: skip
+    return p.stdout.strip()
+
+
 def run(repeats: int, quick: bool, baseline: str | None, extra: list[str], work: Path) -> dict:
     sides = {"this": _side("this", work, [])}
     if baseline:
@@ -79,7 +91,8 @@ def run(repeats: int, quick: bool, baseline: str | None, extra: list[str], work:
                         baseline], check=True, capture_output=True)  # fmt: skip
         sides["baseline"] = _side("baseline", work, [*extra, str(tree)])
     out: dict = {k: {"simulate_first_s": None, "simulate_warm_s": [], "tune_first_s": None,
-                     "tune_warm": []} for k in sides}  # fmt: skip
+                     "tune_warm": [], "hafc_jax": _package(env)}
+                 for k, env in sides.items()}  # fmt: skip
     outputs = {}
     try:
         for k, env in sides.items():

@@ -39,6 +39,7 @@ one run at the constraint's delay.
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import jax
@@ -711,14 +712,29 @@ def check(
     ``scenarios`` the table, ``binding`` the scenarios unstable at or below the constraint's
     delay or, where none is, the one with the smallest first unstable delay."""
     pts = {k: np.array([v]) for k, v in params.items()}
-    # with the delay checks' history sampling: their compiled program, one fewer to load
-    # (save_every samples the history only: the metrics are the same bytes, tested)
-    res = grid_values(spec, pts, 1 if scen is None else scen.size, scen, {"save_every": 1})
+    labels = scen.labels if scen else ("",)
+    iters = spec.tune.check_iterations if iterations is None else iterations
+    dm_min = spec.tune.constraints.get("min_delay_margin_s")
+    delays = None
+    with ThreadPoolExecutor(1) as pool:
+        if iters and dm_min is not None:  # the runs beside the analysis: independent work
+            over = {"save_every": 1, **{k: float(v) for k, v in params.items()}}
+            cfg = check_horizon(config_of(spec, over))
+            # the point's per-axis rates (default_params reads them from cfg) at every scenario
+            rows = [{"gamma": cfg.gamma, **(scen.row(k) if scen else {})}
+                    for k in range(len(labels))]  # fmt: skip
+            scan = dm_min * np.arange(1, CHECK_SCAN + 1) / (CHECK_SCAN // 2)  # 0.1 .. 2 x limit
+            # the bisection, the scan and the run at the limit, their runs batched together
+            delays = pool.submit(divergence.delay_checks, cfg, rows, scan, iters, dm_min, 1e-3,
+                                 None, watched_axes(spec))  # fmt: skip
+        # with the delay checks' history sampling: their compiled program, one fewer to load
+        # (save_every samples the history only: the metrics are the same bytes, tested)
+        res = grid_values(spec, pts, 1 if scen is None else scen.size, scen, {"save_every": 1})
+        d = delays.result() if delays is not None else None
     per = res.pop("scenarios", None)
     out = {k: float(np.asarray(v).ravel()[0]) for k, v in res.items()
            if k not in ("violation", "feasible", "runs", "seconds")}  # fmt: skip
     out["feasible_by_analysis"] = bool(res["feasible"][0])
-    labels = scen.labels if scen else ("",)
     table = [{"scenario": lb} for lb in labels]
     if per is not None:
         gc, _ = normalised_constraints(spec, np.stack([per[q][0] for q in spec.quantities()], -1))
@@ -728,16 +744,7 @@ def check(
                 status=int(per["status"][0, k]),
                 feasible_by_analysis=bool(per["status"][0, k] == 0 and np.all(gc[k] <= 0)),
             )
-    iters = spec.tune.check_iterations if iterations is None else iterations
-    dm_min = spec.tune.constraints.get("min_delay_margin_s")
-    if iters and dm_min is not None:
-        over = {"save_every": 1, **{k: float(v) for k, v in params.items()}}
-        cfg = check_horizon(config_of(spec, over))
-        # the point's per-axis rates (default_params reads them from cfg) at every scenario
-        rows = [{"gamma": cfg.gamma, **(scen.row(k) if scen else {})} for k in range(len(labels))]
-        scan = dm_min * np.arange(1, CHECK_SCAN + 1) / (CHECK_SCAN // 2)  # 0.1 .. 2 x the limit
-        # the bisection, the scan and the run at the limit, their runs batched together
-        d = divergence.delay_checks(cfg, rows, scan, iters, dm_min, 1e-3, None, watched_axes(spec))
+    if d is not None:
         lo, hi = d["bisected_lo"], d["bisected_hi"]
         f_lo, f_hi = d["first_unstable_lo"], d["first_unstable_hi"]
         stable = ~d["diverges_at_limit"]
