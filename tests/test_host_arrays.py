@@ -85,3 +85,14 @@ def test_the_engine_angles_in_numpy_are_jnp_deg2rad():
     eng = load_airframe_json()["engines"]
     ref = jnp.deg2rad(jnp.asarray([eng["left_angles_deg"], eng["right_angles_deg"]]))
     assert _same(frame.engine_angles, ref)
+
+
+def test_the_gtm_model_first_loaded_under_a_trace_is_concrete():
+    # its leaves reach the device by jax.device_put, which under a trace gives tracers: the
+    # cached model must not keep them (a sweep's first load can be inside its shape probe)
+    from hafc_jax.aircraft import tables
+
+    tables.load_gtm.cache_clear()
+    jax.eval_shape(lambda x: x + tables.load_gtm().airframe.span, 1.0)
+    leaves = jax.tree_util.tree_leaves(tables.load_gtm())
+    assert leaves and all(not isinstance(x, jax.core.Tracer) for x in leaves)

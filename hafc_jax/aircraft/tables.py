@@ -13,6 +13,7 @@ from functools import cache
 from pathlib import Path
 from typing import NamedTuple
 
+import jax
 import numpy as np
 from jax import Array
 
@@ -197,8 +198,12 @@ def load_airframe_json() -> dict:
 
 @cache
 def load_gtm() -> GTMModel:
-    """The GTM T2 model (tables, airframe, mass properties of all damage cases). Cached."""
-    with np.load(DATA_DIR / "aero_tables.npz") as npz:
+    """The GTM T2 model (tables, airframe, mass properties of all damage cases). Cached.
+
+    Built as concrete arrays even when first called under a trace (``jax.jit``,
+    ``eval_shape``): ``jax.device_put`` there would give tracers, and the cache would keep them
+    past their trace (a leaked tracer in the next run)."""
+    with jax.ensure_compile_time_eval(), np.load(DATA_DIR / "aero_tables.npz") as npz:
         aero = _aero_tables(npz)
-    frame = load_airframe_json()
-    return GTMModel(aero=aero, airframe=_airframe(frame), mass=_mass_table(frame))
+        frame = load_airframe_json()
+        return GTMModel(aero=aero, airframe=_airframe(frame), mass=_mass_table(frame))
