@@ -75,9 +75,9 @@ def main() -> int:
 
     import hafc_jax
     from hafc_jax.cache import enable_compilation_cache
-    from hafc_jax.sweep import loads_spec, run_sweep
+    from hafc_jax.sweep import Engine, Options, loads_spec, run_sweep
     from hafc_jax.sweep.backend import closed_loop_backend, prepare
-    from hafc_jax.sweep.cluster import PROGRESS_TOPIC, _open_client, run_cluster_sweep
+    from hafc_jax.sweep.cluster import PROGRESS_TOPIC, Cluster, _open_client, run_cluster_sweep
 
     hafc_jax.enable_x64()
     enable_compilation_cache(min_compile_time_s=0.0)
@@ -100,8 +100,8 @@ def main() -> int:
     print(f"{n} combinations, batch {batch}, block {block}, local:{args.workers}", flush=True)
 
     t0 = time.perf_counter()
-    run_sweep(spec, tmp / "single.h5", config=config, base_params=params, simulate_batch=sim,
-              batch_size=batch, progress=False, prepare=prepare(config))  # fmt: skip
+    engine = Engine(config, params, sim, prepare=prepare(config))
+    run_sweep(spec, tmp / "single.h5", engine, Options(batch_size=batch, progress=False))
     res["single_wall_s"] = time.perf_counter() - t0
     print(f"single process: {res['single_wall_s']:.1f} s", flush=True)
 
@@ -150,11 +150,9 @@ def main() -> int:
     for t in threads:
         t.start()
     try:
-        report = run_cluster_sweep(
-            spec, tmp / "cluster.h5", config=config, base_params=params, simulate_batch=sim,
-            cluster=client, batch_size=batch, block_size=block, progress=False,
-            prepare=prepare(config), compilation_cache=True, log=lambda s: None,
-        )  # fmt: skip
+        on = Cluster(client, block_size=block, compilation_cache=True, log=lambda s: None)
+        options = Options(batch_size=batch, progress=False)
+        report = run_cluster_sweep(spec, tmp / "cluster.h5", engine, on, options)
     finally:
         stop.set()
         for t in threads:

@@ -96,9 +96,9 @@ def main() -> int:
 
     import hafc_jax
     from hafc_jax.cache import enable_compilation_cache
-    from hafc_jax.sweep import loads_spec, run_sweep
+    from hafc_jax.sweep import Engine, Options, loads_spec, run_sweep
     from hafc_jax.sweep.backend import closed_loop_backend, prepare
-    from hafc_jax.sweep.cluster import run_cluster_sweep
+    from hafc_jax.sweep.cluster import Cluster, run_cluster_sweep
 
     hafc_jax.enable_x64()
     enable_compilation_cache(min_compile_time_s=0.0)
@@ -123,12 +123,8 @@ def main() -> int:
     r = run_sweep(
         spec,
         tmp / "single.h5",
-        config=config,
-        base_params=params,
-        simulate_batch=sim,
-        batch_size=args.batch,
-        progress=False,
-        prepare=prepare(config),
+        Engine(config, params, sim, prepare=prepare(config)),
+        Options(batch_size=args.batch, progress=False),
     )
     wall = time.perf_counter() - t0
     res["single"] = {
@@ -158,15 +154,9 @@ def main() -> int:
                 rep = run_cluster_sweep(
                     spec,
                     tmp / f"cl{nw}_{phase}.h5",
-                    config=config,
-                    base_params=params,
-                    simulate_batch=sim,
-                    cluster=client,
-                    batch_size=args.batch,
-                    block_size=args.block,
-                    progress=False,
-                    compilation_cache=True,
-                    log=lambda s: None,
+                    Engine(config, params, sim),
+                    Cluster(client, args.block, compilation_cache=True, log=lambda s: None),
+                    Options(batch_size=args.batch, progress=False),
                 )
                 wall = time.perf_counter() - t0
                 entry[phase] = {

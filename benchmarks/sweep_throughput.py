@@ -209,7 +209,7 @@ histories = true
 
 
 def bench_memory(config_overrides: dict, sizes, batch_size: int, duration: float) -> list[dict]:
-    from hafc_jax.sweep import loads_spec, run_sweep
+    from hafc_jax.sweep import Engine, Options, loads_spec, run_sweep
     from hafc_jax.sweep.backend import closed_loop_backend, prepare
 
     ov = dict(config_overrides, duration_s=duration)
@@ -229,12 +229,8 @@ def bench_memory(config_overrides: dict, sizes, batch_size: int, duration: float
                 rep = run_sweep(
                     spec,
                     out,
-                    config=config,
-                    base_params=base_params,
-                    simulate_batch=sim_batch,
-                    batch_size=batch_size,
-                    progress=False,
-                    prepare=prepare(config),
+                    Engine(config, base_params, sim_batch, prepare=prepare(config)),
+                    Options(batch_size=batch_size, progress=False),
                 )
             row = dict(
                 grid=label,

@@ -35,7 +35,7 @@ from test_cluster_sweep import (
 from test_reliability_sigkill import assert_bitwise_equal
 
 from hafc_jax.io.shards import list_shards, read_shard, shard_dir_for
-from hafc_jax.sweep import loads_spec, run_sweep
+from hafc_jax.sweep import Engine, Options, loads_spec, run_sweep
 from hafc_jax.sweep.backend import closed_loop_backend, prepare
 from hafc_jax.sweep.cluster import PROGRESS_TOPIC, ClusterError
 
@@ -62,8 +62,8 @@ def long(tmp_path_factory, cluster4):
     spec = loads_spec(SPEC.replace("duration_s = 0.5", "duration_s = 60.0"))
     config, params, sim, _ = closed_loop_backend(spec)
     out = tmp_path_factory.mktemp("long_ref") / "ref.h5"
-    run_sweep(spec, out, config=config, base_params=params, simulate_batch=sim,
-              batch_size=BATCH, progress=False, prepare=prepare(config))  # fmt: skip
+    engine = Engine(config, params, sim, prepare=prepare(config))
+    run_sweep(spec, out, engine, Options(batch_size=BATCH, progress=False))
     warm = tmp_path_factory.mktemp("long_warm") / "warm.h5"
     cluster_sweep(spec, (config, params, sim), warm, cluster4, block_size=N)
     assert_bitwise_equal(warm, out)

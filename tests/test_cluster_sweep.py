@@ -24,9 +24,9 @@ from test_reliability_sigkill import assert_bitwise_equal  # noqa: E402
 
 from hafc_jax.io import Results, ResultsFileError  # noqa: E402
 from hafc_jax.io.shards import list_shards, read_shard, shard_dir_for  # noqa: E402
-from hafc_jax.sweep import loads_spec, run_sweep  # noqa: E402
+from hafc_jax.sweep import Engine, Options, loads_spec, run_sweep  # noqa: E402
 from hafc_jax.sweep.backend import closed_loop_backend, prepare  # noqa: E402
-from hafc_jax.sweep.cluster import plan_blocks, run_cluster_sweep  # noqa: E402
+from hafc_jax.sweep.cluster import Cluster, plan_blocks, run_cluster_sweep  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 LINEAR = ROOT / "configs" / "linear_damaged_wing.toml"
@@ -96,16 +96,8 @@ def ref(tmp_path_factory, spec, backend):
     """The single-process sweep of the same spec and batch size."""
     config, params, sim = backend
     out = tmp_path_factory.mktemp("ref") / "ref.h5"
-    run_sweep(
-        spec,
-        out,
-        config=config,
-        base_params=params,
-        simulate_batch=sim,
-        batch_size=BATCH,
-        progress=False,
-        prepare=prepare(config),
-    )
+    engine = Engine(config, params, sim, prepare=prepare(config))
+    run_sweep(spec, out, engine, Options(batch_size=BATCH, progress=False))
     return out
 
 
@@ -124,19 +116,11 @@ def cluster_sweep(spec, backend, out, client, **kw):
     config, params, sim = backend
     kw.setdefault("batch_size", BATCH)
     kw.setdefault("block_size", BLOCK)
-    return run_cluster_sweep(
-        spec,
-        out,
-        config=config,
-        base_params=params,
-        simulate_batch=sim,
-        cluster=client,
-        progress=False,
-        prepare=prepare(config),
-        compilation_cache=True,  # a restarted worker reads the compilation back
-        log=lambda s: None,
-        **kw,
-    )
+    on = {k: kw.pop(k) for k in ("block_size", "shard_dir", "lock_wait_s") if k in kw}
+    # a restarted worker reads the compilation back
+    cluster = Cluster(client, compilation_cache=True, log=lambda s: None, **on)
+    engine = Engine(config, params, sim, prepare=prepare(config))
+    return run_cluster_sweep(spec, out, engine, cluster, Options(progress=False, **kw))
 
 
 def worker_pids(client) -> set[int]:

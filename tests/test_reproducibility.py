@@ -41,9 +41,9 @@ from test_reliability_sigkill import (  # noqa: E402
     numeric_datasets,
 )
 
-from hafc_jax.sweep import loads_spec, run_sweep  # noqa: E402
+from hafc_jax.sweep import Engine, Options, loads_spec, run_sweep  # noqa: E402
 from hafc_jax.sweep.backend import closed_loop_backend, prepare  # noqa: E402
-from hafc_jax.sweep.cluster import run_cluster_sweep  # noqa: E402
+from hafc_jax.sweep.cluster import Cluster, run_cluster_sweep  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 GTM = ROOT / "configs" / "gtm_damaged_wing.toml"
@@ -82,10 +82,8 @@ REF_BATCH = 1000
 def _sweep(spec_text: str, out: Path, batch: int) -> Path:
     spec = loads_spec(spec_text)
     config, params, sim, _ = closed_loop_backend(spec)
-    run_sweep(
-        spec, out, config=config, base_params=params, simulate_batch=sim, batch_size=batch,
-        progress=False, prepare=prepare(config),
-    )  # fmt: skip
+    engine = Engine(config, params, sim, prepare=prepare(config))
+    run_sweep(spec, out, engine, Options(batch_size=batch, progress=False))
     return out
 
 
@@ -172,11 +170,10 @@ def test_cluster_of_1_2_4_workers_gives_the_same_bytes(env, refs):
                 spec = loads_spec(text)
                 config, params, sim, _ = closed_loop_backend(spec)
                 out = d / f"{name}_cluster{n}.h5"
-                report = run_cluster_sweep(
-                    spec, out, config=config, base_params=params, simulate_batch=sim,
-                    cluster=client, progress=False, prepare=prepare(config), batch_size=16,
-                    block_size=16, compilation_cache=True, log=lambda s: None,
-                )  # fmt: skip
+                engine = Engine(config, params, sim, prepare=prepare(config))
+                on = Cluster(client, block_size=16, compilation_cache=True, log=lambda s: None)
+                options = Options(batch_size=16, progress=False)
+                report = run_cluster_sweep(spec, out, engine, on, options)
                 # the work was split: more than one worker took tasks (which ones, Dask decides)
                 assert len({t["pid"] for t in report.tasks}) >= min(n, 2), (name, n)
                 assert_bitwise_equal(out, refs[name])

@@ -84,18 +84,12 @@ fake_simulate_batch = jax.jit(jax.vmap(_one, in_axes=(None, 0)), static_argnums=
 
 def run_fake_sweep(path, spec_text: str, sim=fake_simulate_batch, config=None, **kw):
     """``run_sweep`` of a spec text on the fake (no progress bar unless asked)."""
-    from hafc_jax.sweep import loads_spec, run_sweep
+    from hafc_jax.sweep import Engine, Options, loads_spec, run_sweep
 
     kw.setdefault("progress", False)
     spec = loads_spec(spec_text) if isinstance(spec_text, str) else spec_text
-    return run_sweep(
-        spec,
-        path,
-        config=config or FakeConfig(),
-        base_params=fake_default_params(),
-        simulate_batch=sim,
-        **kw,
-    )
+    engine = Engine(config or FakeConfig(), fake_default_params(), sim, kw.pop("prepare", None))
+    return run_sweep(spec, path, engine, Options(**kw))
 
 
 class Interrupt(Exception):

@@ -26,7 +26,7 @@ from test_sweep_fake import (
 )
 
 from hafc_jax.io import ResultsFileError, SweepWriter
-from hafc_jax.sweep import SpecError, loads_spec, run_sweep
+from hafc_jax.sweep import Engine, SpecError, loads_spec, run_sweep
 from hafc_jax.sweep.chunking import auto_batch_size, pad_indices
 
 SPEC = """
@@ -179,9 +179,7 @@ def test_unknown_axis_against_real_params_and_batch_size_rules(tmp_path):
         run_sweep(
             loads_spec(SPEC),
             tmp_path / "x.h5",
-            config=FakeConfig(),
-            base_params=OnlyGamma(0.0),
-            simulate_batch=fake_simulate_batch,
+            Engine(FakeConfig(), OnlyGamma(0.0), fake_simulate_batch),
         )
     assert not (tmp_path / "x.h5").exists()
     assert auto_batch_size(1000, 10, budget_bytes=10**9) == 10
@@ -201,7 +199,7 @@ MEMORY_SCRIPT = textwrap.dedent(
     sys.path.insert(0, {tests!r})
     import jax; jax.config.update("jax_enable_x64", True)
     from test_sweep_fake import FakeConfig, fake_default_params, fake_simulate_batch
-    from hafc_jax.sweep import loads_spec, run_sweep
+    from hafc_jax.sweep import Engine, Options, loads_spec, run_sweep
     n = int(sys.argv[1]); out = sys.argv[2]
     spec = loads_spec('name = "m"\\nbase = "x"\\n[grid]\\ngamma = {{linspace = [0, 1, %d]}}\\n'
                       'seed = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]\\n' % (n // 10))
@@ -209,13 +207,12 @@ MEMORY_SCRIPT = textwrap.dedent(
     base = fake_default_params()
     # a warm-up of the same batch size (2000; a batch is clamped to the grid's size)
     warm = loads_spec('name = "w"\\nbase = "x"\\n[grid]\\ngamma = {{linspace = [0, 1, 2000]}}\\n')
-    run_sweep(warm, out + ".warm", config=cfg, base_params=base,
-              simulate_batch=fake_simulate_batch, batch_size=2000, progress=False)
+    engine = Engine(cfg, base, fake_simulate_batch)
+    run_sweep(warm, out + ".warm", engine, Options(batch_size=2000, progress=False))
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     tracemalloc.start()
     t = time.perf_counter()
-    rep = run_sweep(spec, out, config=cfg, base_params=base,
-                    simulate_batch=fake_simulate_batch, batch_size=2000, progress=False)
+    rep = run_sweep(spec, out, engine, Options(batch_size=2000, progress=False))
     dt = time.perf_counter() - t
     peak = tracemalloc.get_traced_memory()[1]
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss

@@ -64,7 +64,7 @@ def run(args) -> int:
     from hafc_jax.io import Results, ResultsFileError
     from hafc_jax.plotting import OutputPathError, check_output_dir, save
     from hafc_jax.plotting.sweep_figures import FigureError, figure
-    from hafc_jax.sweep import SpecError, load_spec, run_sweep
+    from hafc_jax.sweep import Engine, Options, SpecError, load_spec, run_sweep
     from hafc_jax.sweep.backend import closed_loop_backend, prepare
 
     batch_size = parse_batch_size(args.batch_size)
@@ -97,15 +97,14 @@ def run(args) -> int:
             report = run_sweep(
                 spec,
                 h5,
-                config=config,
-                base_params=params,
-                simulate_batch=sim,
-                batch_size=batch_size,
-                resume=not args.overwrite,
-                overwrite=args.overwrite,
-                progress=not args.no_progress,
-                extra_attrs={"config_path": str(base)},
-                prepare=prepare(config),
+                Engine(config, params, sim, prepare=prepare(config)),
+                Options(
+                    batch_size=batch_size,
+                    resume=not args.overwrite,
+                    overwrite=args.overwrite,
+                    progress=not args.no_progress,
+                    extra_attrs={"config_path": str(base)},
+                ),
             )
             print(f"{h5}: {report.n_run} run, {report.n_already_done} already done")
             with Results(h5) as res:

@@ -146,9 +146,9 @@ def parse_batch_size(raw):
     return n
 
 
-def _cluster_options(args) -> dict:
-    """``--cluster/--block-size/--shard-dir`` -> run_cluster_sweep's keywords ({} without
-    --cluster); Dask missing is one line naming the extra to install."""
+def _cluster_options(args):
+    """``--cluster/--block-size/--shard-dir`` -> the ``sweep.cluster.Cluster`` to run on (None
+    without --cluster); Dask missing is one line naming the extra to install."""
     from hafc_jax.cli.errors import UserError
 
     cluster = getattr(args, "cluster", None)
@@ -156,8 +156,8 @@ def _cluster_options(args) -> dict:
     if cluster is None:
         if block_raw is not None or shard_dir is not None:
             raise UserError("--block-size and --shard-dir go with --cluster")
-        return {}
-    from hafc_jax.sweep.cluster import ClusterError, require_dask
+        return None
+    from hafc_jax.sweep.cluster import Cluster, ClusterError, require_dask
 
     try:
         require_dask()
@@ -171,7 +171,7 @@ def _cluster_options(args) -> dict:
             block = 0
         if block < 1:
             raise UserError(f"--block-size must be a positive integer, got {block_raw!r}")
-    return {"cluster": cluster, "block_size": block, "shard_dir": shard_dir}
+    return Cluster(address=cluster, block_size=block, shard_dir=shard_dir)
 
 
 def run(args) -> int:
@@ -181,7 +181,16 @@ def run(args) -> int:
         return run_default_job(args, run)
     from hafc_jax.cli.errors import UserError
     from hafc_jax.io import ResultsFileError, probe_writer
-    from hafc_jax.sweep import DEFAULT_OUTPUT, SpecError, budget, default_spec, load_spec, run_sweep
+    from hafc_jax.sweep import (
+        DEFAULT_OUTPUT,
+        Engine,
+        Options,
+        SpecError,
+        budget,
+        default_spec,
+        load_spec,
+        run_sweep,
+    )
     from hafc_jax.sweep.backend import closed_loop_backend, prepare
     from hafc_jax.sweep.grid import expand
 
@@ -189,7 +198,7 @@ def run(args) -> int:
         raise UserError("--resume and --overwrite exclude each other")
     batch_size = parse_batch_size(args.batch_size)
     sets = parse_sets(args.sets)
-    cluster_kw = _cluster_options(args)
+    cluster = _cluster_options(args)
     try:
         if args.spec:
             spec = _load(args.spec, load_spec)
@@ -219,25 +228,23 @@ def run(args) -> int:
             config, params, sim, base = closed_loop_backend(spec, args.spec)
         except (OverflowError, ArithmeticError) as exc:  # e.g. a horizon of inf steps
             raise UserError(f"config: {' '.join(str(exc).split())}") from None
-        sweep = run_sweep
-        if cluster_kw:
-            from hafc_jax.sweep.cluster import run_cluster_sweep as sweep
-        report = sweep(
-            spec,
-            out,
-            **cluster_kw,
-            config=config,
-            base_params=params,
-            simulate_batch=sim,
+        engine = Engine(config=config, base_params=params, simulate_batch=sim,
+                        prepare=prepare(config))  # fmt: skip
+        options = Options(
             batch_size=batch_size,
             resume=args.resume,
             overwrite=args.overwrite,
             progress=not args.no_progress,
             extra_attrs={"config_path": str(base)},
-            prepare=prepare(config),
             memory_cap=cap,
             file_cap=file_cap,
         )
+        if cluster is None:
+            report = run_sweep(spec, out, engine, options)
+        else:
+            from hafc_jax.sweep.cluster import run_cluster_sweep
+
+            report = run_cluster_sweep(spec, out, engine, cluster, options)
     except (SpecError, ResultsFileError) as exc:
         raise UserError(str(exc)) from None
     except KeyboardInterrupt:

@@ -480,10 +480,8 @@ _HISTORY_COMPONENTS = {  # the file's own labels (io/hdf5.py)
 
 def _tune_layout(path: Path):
     from bokeh.layouts import column, row
-    from bokeh.models import ColorBar, ColumnDataSource, Div, HoverTool, LinearColorMapper, Span
-    from bokeh.plotting import figure
+    from bokeh.models import Div
 
-    from hafc_jax.parameters import symbol
     from hafc_jax.tuning.spec import feasible_under, limits_in_use, predictor_of
 
     from .dataset import open_tune
@@ -494,80 +492,108 @@ def _tune_layout(path: Path):
     best = json.loads(ds.attrs["best"]) if "best" in ds.attrs else None
     limits = json.loads(ds.attrs["limits"])
     verify = json.loads(ds.attrs.get("verify", "{}")) or {}
-    used = verify.get("limits", {})
     qn = [str(q) for q in ds["quantity"].values]
     in_use = limits_in_use(ds["constraint"].values, limits, verify)
     feasible = feasible_under(ds["quantities"].values, ds["status"].values, qn, in_use,
                               predictor_of(qn))  # fmt: skip
-    figs = []
-    if len(names) >= 2:
-        # a log coordinate is drawn as the parameter itself on a log axis (exp of ln p)
-        shown = [np.exp if c == "log" else np.asarray for c in coords[:2]]
-        m = figure(
-            width=560, height=480, name="paths",
-            title="search paths (start: square; best: star; rings: infeasible)"
-            + ("" if "map_objective" in ds else "; [tune] map = n draws the objective map"),
-            x_axis_label=symbol(names[0]), y_axis_label=symbol(names[1]),
-            x_axis_type="log" if coords[0] == "log" else "linear",
-            y_axis_type="log" if coords[1] == "log" else "linear",
-        )  # fmt: skip
-        if "map_objective" in ds:
-            z = np.log10(np.maximum(ds["map_objective"].values, 1e-300))
-            xs, ys = ds["map_x"].values, ds["map_y"].values
-            mapper = LinearColorMapper(
-                palette=PALETTE, low=float(np.nanmin(z)), high=float(np.nanmax(z))
+    figs = [_paths_figure(ds, names, coords, feasible, best)] if len(names) >= 2 else []
+    side = _history_figures(ds, qn, limits, verify.get("limits", {}))
+    text = f"<h2>tune: {ds.attrs.get('name', path.name)}</h2><p>{path.name}; parameters "
+    text += ", ".join(names) + ". "
+    if best:
+        text += "best: " + ", ".join(f"{k} = {v:.5g}" for k, v in best.get("params", {}).items())
+        text += f"; J = {best.get('objective', float('nan')):.5g}"
+    text += "</p>"
+    return column(Div(text=text), row(*figs, column(*side))), None
+
+
+def _paths_figure(ds, names: list, coords: list, feasible: np.ndarray, best: dict | None):
+    """The search paths over the first two parameters, on the objective map where the file has
+    one (a log coordinate drawn as the parameter itself on a log axis: exp of ln p)."""
+    from bokeh.models import ColumnDataSource, HoverTool
+    from bokeh.plotting import figure
+
+    from hafc_jax.parameters import symbol
+
+    shown = [np.exp if c == "log" else np.asarray for c in coords[:2]]
+    m = figure(
+        width=560, height=480, name="paths",
+        title="search paths (start: square; best: star; rings: infeasible)"
+        + ("" if "map_objective" in ds else "; [tune] map = n draws the objective map"),
+        x_axis_label=symbol(names[0]), y_axis_label=symbol(names[1]),
+        x_axis_type="log" if coords[0] == "log" else "linear",
+        y_axis_type="log" if coords[1] == "log" else "linear",
+    )  # fmt: skip
+    if "map_objective" in ds:
+        _draw_objective_map(m, ds, shown)
+    x = ds["x"].values
+    for k in range(ds.sizes["start"]):
+        f = feasible[:, k]
+        src = ColumnDataSource(
+            {
+                "x": shown[0](x[:, k, 0]),
+                "y": shown[1](x[:, k, 1]),
+                "iteration": np.arange(ds.sizes["iteration"]),
+                "objective": ds["objective"].values[:, k],
+                "feasible": f.astype(np.int32),
+                "fill": np.where(f, "orange", "rgba(0,0,0,0)"),
+            }
+        )
+        m.line("x", "y", source=src, color="white" if "map_objective" in ds else "black")
+        r = m.scatter("x", "y", source=src, size=6, fill_color="fill", line_color="orange",
+                      name=f"iterates:{k}")  # fmt: skip
+        m.add_tools(
+            HoverTool(
+                renderers=[r],
+                tooltips=[
+                    ("start", str(k)),
+                    ("iteration", "@iteration"),
+                    ("J, (rad/s)^2 s", "@objective{%.5g}"),
+                    ("feasible", "@feasible"),
+                ],
+                formatters={"@objective": "printf"},
             )
-            ex, ey = _cell_edges(xs), _cell_edges(ys)  # cells, so that a log axis maps them
-            X, Y = np.meshgrid(np.arange(len(xs)), np.arange(len(ys)), indexing="ij")
-            cells = ColumnDataSource({
-                "left": shown[0](ex[X.ravel()]), "right": shown[0](ex[X.ravel() + 1]),
-                "bottom": shown[1](ey[Y.ravel()]), "top": shown[1](ey[Y.ravel() + 1]),
-                "z": z.ravel(),
-            }, name="map_cells")  # fmt: skip
-            m.quad(left="left", right="right", bottom="bottom", top="top", source=cells,
-                   fill_color={"field": "z", "transform": mapper}, line_color=None)  # fmt: skip
-            m.add_layout(ColorBar(color_mapper=mapper, title="log10 J, J in (rad/s)^2 s"),
-                         "right")  # fmt: skip
-            if "map_feasible" in ds:
-                feas = ds["map_feasible"].values.T.astype(float)
-                m.contour(shown[0](xs), shown[1](ys), feas, levels=[0.5], line_color="white",
-                          line_width=2)  # fmt: skip
-        x = ds["x"].values
-        for k in range(ds.sizes["start"]):
-            f = feasible[:, k]
-            src = ColumnDataSource(
-                {
-                    "x": shown[0](x[:, k, 0]),
-                    "y": shown[1](x[:, k, 1]),
-                    "iteration": np.arange(ds.sizes["iteration"]),
-                    "objective": ds["objective"].values[:, k],
-                    "feasible": f.astype(np.int32),
-                    "fill": np.where(f, "orange", "rgba(0,0,0,0)"),
-                }
-            )
-            m.line("x", "y", source=src, color="white" if "map_objective" in ds else "black")
-            r = m.scatter("x", "y", source=src, size=6, fill_color="fill", line_color="orange",
-                          name=f"iterates:{k}")  # fmt: skip
-            m.add_tools(
-                HoverTool(
-                    renderers=[r],
-                    tooltips=[
-                        ("start", str(k)),
-                        ("iteration", "@iteration"),
-                        ("J, (rad/s)^2 s", "@objective{%.5g}"),
-                        ("feasible", "@feasible"),
-                    ],
-                    formatters={"@objective": "printf"},
-                )
-            )
-            m.scatter(shown[0](x[:1, k, 0]), shown[1](x[:1, k, 1]), marker="square", size=9,
-                      color="orange")  # fmt: skip
-        if best:
-            bx = x[best["iteration"], best["start"]]
-            m.scatter([shown[0](bx[0])], [shown[1](bx[1])], marker="star", size=22,
-                      color="red", name="best")  # fmt: skip
-        figs.append(m)
-    side = []
+        )
+        m.scatter(shown[0](x[:1, k, 0]), shown[1](x[:1, k, 1]), marker="square", size=9,
+                  color="orange")  # fmt: skip
+    if best:
+        bx = x[best["iteration"], best["start"]]
+        m.scatter([shown[0](bx[0])], [shown[1](bx[1])], marker="star", size=22,
+                  color="red", name="best")  # fmt: skip
+    return m
+
+
+def _draw_objective_map(m, ds, shown: list) -> None:
+    """log10 J on cells (so that a log axis maps them) and the feasible region's edge."""
+    from bokeh.models import ColorBar, ColumnDataSource, LinearColorMapper
+
+    z = np.log10(np.maximum(ds["map_objective"].values, 1e-300))
+    xs, ys = ds["map_x"].values, ds["map_y"].values
+    mapper = LinearColorMapper(palette=PALETTE, low=float(np.nanmin(z)), high=float(np.nanmax(z)))
+    ex, ey = _cell_edges(xs), _cell_edges(ys)
+    X, Y = np.meshgrid(np.arange(len(xs)), np.arange(len(ys)), indexing="ij")
+    cells = ColumnDataSource({
+        "left": shown[0](ex[X.ravel()]), "right": shown[0](ex[X.ravel() + 1]),
+        "bottom": shown[1](ey[Y.ravel()]), "top": shown[1](ey[Y.ravel() + 1]),
+        "z": z.ravel(),
+    }, name="map_cells")  # fmt: skip
+    m.quad(left="left", right="right", bottom="bottom", top="top", source=cells,
+           fill_color={"field": "z", "transform": mapper}, line_color=None)  # fmt: skip
+    m.add_layout(ColorBar(color_mapper=mapper, title="log10 J, J in (rad/s)^2 s"), "right")
+    if "map_feasible" in ds:
+        feas = ds["map_feasible"].values.T.astype(float)
+        m.contour(shown[0](xs), shown[1](ys), feas, levels=[0.5], line_color="white",
+                  line_width=2)  # fmt: skip
+
+
+def _history_figures(ds, qn: list, limits: list, used: dict) -> list:
+    """The objective per iteration, and each constrained quantity per iteration with its limit
+    (and, dotted, the limit in use after verification where that moved it)."""
+    from bokeh.models import Span
+    from bokeh.plotting import figure
+
+    from hafc_jax.tuning.spec import CONSTRAINTS
+
     it = np.arange(ds.sizes["iteration"])
     j = figure(
         width=480,
@@ -580,22 +606,15 @@ def _tune_layout(path: Path):
     )
     for k in range(ds.sizes["start"]):
         j.line(it, ds["objective"].values[:, k])
-    side.append(j)
-    from hafc_jax.tuning.spec import CONSTRAINTS
-
+    side = [j]
     for cname, lim in zip(ds["constraint"].values, limits, strict=False):
         q = CONSTRAINTS.get(str(cname), (str(cname),))[0]  # the constrained quantity
         if q not in qn:
             continue
         now = float(used.get(str(cname), lim))
         extra = f", {now:.4g} in use after verification" if now != lim else ""
-        f = figure(
-            width=480,
-            height=200,
-            title=f"{q} per iteration (limit {lim:g}{extra})",
-            x_axis_label="iteration",
-            name=f"constraint:{cname}",
-        )
+        f = figure(width=480, height=200, title=f"{q} per iteration (limit {lim:g}{extra})",
+                   x_axis_label="iteration", name=f"constraint:{cname}")  # fmt: skip
         for k in range(ds.sizes["start"]):
             f.line(it, ds["quantities"].values[:, k, qn.index(q)])
         f.add_layout(Span(location=float(lim), dimension="width", line_dash="dashed"))
@@ -603,13 +622,7 @@ def _tune_layout(path: Path):
             f.add_layout(Span(location=now, dimension="width", line_dash="dotted",
                               line_color="red"))  # fmt: skip
         side.append(f)
-    text = f"<h2>tune: {ds.attrs.get('name', path.name)}</h2><p>{path.name}; parameters "
-    text += ", ".join(names) + ". "
-    if best:
-        text += "best: " + ", ".join(f"{k} = {v:.5g}" for k, v in best.get("params", {}).items())
-        text += f"; J = {best.get('objective', float('nan')):.5g}"
-    text += "</p>"
-    return column(Div(text=text), row(*figs, column(*side))), None
+    return side
 
 
 def _cell_edges(centres) -> np.ndarray:

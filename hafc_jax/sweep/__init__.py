@@ -3,7 +3,9 @@
 from .chunking import auto_batch_size as auto_batch_size
 from .grid import Grid as Grid
 from .grid import expand as expand
-from .runner import SweepReport as SweepReport
+from .plan import Engine as Engine
+from .plan import Options as Options
+from .plan import SweepReport as SweepReport
 from .runner import run_sweep as run_sweep
 from .spec import DEFAULT_OUTPUT as DEFAULT_OUTPUT
 from .spec import SpecError as SpecError

@@ -34,26 +34,28 @@ import threading
 import time
 import uuid
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import budget
 from .chunking import iter_chunks, pad_indices
-from .grid import Grid, expand
-from .runner import (
+from .grid import Grid
+from .plan import (
+    Engine,
+    Opened,
+    Options,
+    Plan,
     SweepReport,
-    _check_axes,
-    _fields,
-    _stored_batch,
-    batched_params,
-    chunk_rows,
-    config_to_json,
-    plan_file,
+    make_plan,
+    open_results,
+    ready,
+    recovered,
+    remaining,
 )
-from .spec import SpecError, SweepSpec, check_against_config, spec_difference, spec_hash
+from .rows import batched_params, chunk_rows, fields
+from .spec import SpecError, SweepSpec
 
 INSTALL_HINT = (
     '--cluster needs Dask distributed, which is not installed: pip install -e ".[cluster]" '
@@ -102,7 +104,8 @@ NUMERIC_PARTS = (
     "data",
     "sweep/grid.py",
     "sweep/chunking.py",
-    "sweep/runner.py",
+    "sweep/plan.py",
+    "sweep/rows.py",
     "io/hdf5.py",
 )
 
@@ -224,72 +227,20 @@ def _discard_if_write_failed(path: Path, exc: BaseException) -> None:
 def run_block(job: Job, start: int, stop: int, rows: np.ndarray) -> dict:
     """One task: the rows ``rows`` (sorted combination numbers in ``start .. stop - 1``) that are
     not done in the block's shard, chunk by chunk, into the shard. Returns its bookkeeping."""
-    import jax
-
-    from hafc_jax.io.shards import open_shard, shard_path
+    from hafc_jax.io.shards import shard_path
 
     t0 = time.perf_counter()
     _worker_setup(job)
     compiles0 = _WORKER["compiles"]
     t_setup = time.perf_counter() - t0
     path = shard_path(job.shard_dir, start, stop)
-    try:
-        with _shard_io(path):
-            writer = open_shard(
-                path,
-                job.layout,
-                job.attrs,
-                start=start,
-                stop=stop,
-                batch_size=job.batch_size,
-                wait_s=job.lock_wait_s,
-            )
-    except ClusterError as exc:  # e.g. created, then the file system filled while it opened
-        _discard_if_write_failed(path, exc)
-        raise
+    writer = _open_block_shard(job, path, start, stop)
     t_open = time.perf_counter() - t0 - t_setup
-    t_call = t_wait = t_write = 0.0
-    n_run = 0
     try:
         done = writer.done
         rows = np.asarray(rows, dtype=np.int64)
         todo = rows[done[rows - start] == 0]
-        found = len(rows) - len(todo)
-        worker = None
-        try:
-            from distributed import get_worker
-
-            worker = get_worker()
-        except (ImportError, ValueError):
-            pass
-        topic = f"{PROGRESS_TOPIC}-{job.run_id}"
-
-        def write(chunk, result):
-            nonlocal t_wait, t_write, n_run
-            t1 = time.perf_counter()
-            jax.block_until_ready(result)
-            t2 = time.perf_counter()
-            out = chunk_rows(job.grid, job.base_params, chunk, result, job.stride, job.histories)
-            with _shard_io(path):
-                writer.write_chunk(chunk - start, *out)
-            t_wait += t2 - t1
-            t_write += time.perf_counter() - t2
-            n_run += len(chunk)
-            if worker is not None:
-                worker.log_event(topic, {"start": int(start), "n": len(chunk)})
-
-        # as the runner does: chunk k+1 is dispatched before chunk k is written
-        pending = None
-        for chunk in iter_chunks(todo, job.batch_size):
-            p = batched_params(job.grid, job.base_params, pad_indices(chunk, job.batch_size))
-            t1 = time.perf_counter()
-            result = job.simulate_batch(job.config, p)  # traces and compiles on first use
-            t_call += time.perf_counter() - t1
-            if pending is not None:
-                write(*pending)
-            pending = (chunk, result)
-        if pending is not None:
-            write(*pending)
+        times = _run_rows(job, writer, path, start, todo)
     except BaseException as exc:
         with contextlib.suppress(Exception):  # the first error is the one to report
             writer.close()
@@ -305,21 +256,81 @@ def run_block(job: Job, start: int, stop: int, rows: np.ndarray) -> dict:
     return {
         "start": int(start),
         "stop": int(stop),
-        "n_run": n_run,
-        "n_found_done": int(found),
+        "n_run": len(todo),
+        "n_found_done": int(len(rows) - len(todo)),
         "seconds": time.perf_counter() - t0,
         "seconds_setup": t_setup,
         "seconds_open": t_open,
-        "seconds_call": t_call,  # simulate_batch calls: dispatch, and the compile on first use
-        "seconds_wait": t_wait,  # waiting for the results
-        "seconds_compute": t_call + t_wait,
-        "seconds_write": t_write,
+        **times,
         "compiles": _WORKER["compiles"] - compiles0,
         "task_number": _WORKER["tasks"],  # 1 = this worker process's first task
         "pid": os.getpid(),
         "host": os.uname().nodename,
         "recovered": writer.recovered is not None,
     }
+
+
+def _open_block_shard(job: Job, path: Path, start: int, stop: int):
+    from hafc_jax.io.shards import open_shard
+
+    try:
+        with _shard_io(path):
+            return open_shard(
+                path,
+                job.layout,
+                job.attrs,
+                start=start,
+                stop=stop,
+                batch_size=job.batch_size,
+                wait_s=job.lock_wait_s,
+            )
+    except ClusterError as exc:  # e.g. created, then the file system filled while it opened
+        _discard_if_write_failed(path, exc)
+        raise
+
+
+def _worker_or_none():
+    try:
+        from distributed import get_worker
+
+        return get_worker()
+    except (ImportError, ValueError):
+        return None
+
+
+def _run_rows(job: Job, writer, path: Path, start: int, todo: np.ndarray) -> dict:
+    """The rows ``todo`` of the shard at ``path`` (block ``start``), chunk by chunk, as the
+    runner does: chunk k+1 is dispatched before chunk k is written. Returns the times."""
+    import jax
+
+    t = {"seconds_call": 0.0, "seconds_wait": 0.0, "seconds_write": 0.0}
+    worker = _worker_or_none()
+    topic = f"{PROGRESS_TOPIC}-{job.run_id}"
+
+    def write(chunk, result):
+        t1 = time.perf_counter()
+        jax.block_until_ready(result)
+        t2 = time.perf_counter()
+        out = chunk_rows(job.grid, job.base_params, chunk, result, job.stride, job.histories)
+        with _shard_io(path):
+            writer.write_chunk(chunk - start, *out)
+        t["seconds_wait"] += t2 - t1  # waiting for the results
+        t["seconds_write"] += time.perf_counter() - t2
+        if worker is not None:
+            worker.log_event(topic, {"start": int(start), "n": len(chunk)})
+
+    pending = None
+    for chunk in iter_chunks(todo, job.batch_size):
+        p = batched_params(job.grid, job.base_params, pad_indices(chunk, job.batch_size))
+        t1 = time.perf_counter()
+        result = job.simulate_batch(job.config, p)  # traces and compiles on first use
+        t["seconds_call"] += time.perf_counter() - t1  # dispatch, and the compile on first use
+        if pending is not None:
+            write(*pending)
+        pending = (chunk, result)
+    if pending is not None:
+        write(*pending)
+    return {**t, "seconds_compute": t["seconds_call"] + t["seconds_wait"]}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -433,82 +444,99 @@ def default_block_chunks(n_chunks: int, n_workers: int) -> int:
     return int(min(MAX_BLOCK_CHUNKS, max(1, per)))
 
 
+@dataclass(frozen=True)
+class Cluster:
+    """Where and how a sweep runs on Dask. ``address``: a ``distributed.Client``, ``"local:N"``
+    or a scheduler address. ``block_size``: combinations per task, rounded up to whole chunks
+    (default: about BLOCKS_PER_WORKER blocks a worker). ``shard_dir``: where the tasks write
+    their shards (default ``OUT.h5.shards`` beside the results file; every worker must reach it
+    under the same path). ``compilation_cache``: JAX's persistent compilation cache on in the
+    workers (default: when it is on here). ``log``: where the one-line summary goes (stderr)."""
+
+    address: Any
+    block_size: int | None = None
+    shard_dir: str | Path | None = None
+    compilation_cache: bool | None = None
+    lock_wait_s: float = 60.0
+    log: Callable[[str], None] | None = None
+
+
 def run_cluster_sweep(
     spec: SweepSpec,
     out_path: str | Path,
-    *,
-    config,
-    base_params,
-    simulate_batch: Callable,
-    cluster,
-    batch_size: int | None = None,
-    block_size: int | None = None,
-    shard_dir: str | Path | None = None,
-    resume: bool = False,
-    overwrite: bool = False,
-    progress: bool = True,
-    budget_bytes: int | None = None,
-    extra_attrs: dict[str, str] | None = None,
-    prepare: Callable[[], object] | None = None,
-    memory_cap: int | str | None = None,
-    file_cap: int | str | None = None,
-    compilation_cache: bool | None = None,
-    lock_wait_s: float = 60.0,
-    log: Callable[[str], None] | None = None,
+    engine: Engine,
+    cluster: Cluster,
+    options: Options | None = None,
 ) -> ClusterReport:
-    """``run_sweep`` on a Dask cluster: the same checks, the same results file, the work spread
-    as blocks of whole chunks over the workers (module docstring, docs/cluster.md).
-
-    ``cluster``: a ``distributed.Client``, ``"local:N"`` or a scheduler address. ``block_size``:
-    combinations per task, rounded up to whole chunks (default: about BLOCKS_PER_WORKER blocks a
-    worker). ``shard_dir``: where the tasks write their shards (default ``OUT.h5.shards``
-    beside the results file; it must be reachable by every worker under the same path).
-    ``compilation_cache``: turn JAX's persistent compilation cache on in the workers (default:
-    when it is on here). A cluster is connected to only when something is left to run.
-    """
-    from hafc_jax.io import ResultsFileError, SweepWriter
-    from hafc_jax.io.shards import (
-        check_shard,
-        list_shards,
-        merge_shard,
-        read_shard,
-        remove_shard,
-        shard_dir_for,
-        shard_path,
-    )
-
+    """``run_sweep`` on a Dask cluster: the same plan (checks, file, resume), the work spread
+    as blocks of whole chunks over the workers (module docstring, docs/cluster.md). A cluster
+    is connected to only when something is left to run."""
     require_dask()
-    say = log or (lambda s: print(s, file=sys.stderr))
-    out_path = Path(out_path)
-    grid = expand(spec)
-    cap = budget.memory_cap(memory_cap)
-    budget.check_grid_size(grid.shape, cap)
-    budget.check_writable(out_path)
-    _check_axes(grid, base_params)
-    check_against_config(spec, config)
-    budget.check_simulation(config, cap)
-    if batch_size is not None:
-        if batch_size < 1:
-            raise SpecError(f"batch size must be >= 1, got {batch_size}")
-        batch_size = min(int(batch_size), grid.size)
-    if block_size is not None and block_size < 1:
-        raise SpecError(f"block size must be >= 1, got {block_size}")
-    config_json = config_to_json(config)
-    digest = spec_hash(spec, config_json)
-    mine = code_hash()
-    shards_at = Path(shard_dir) if shard_dir is not None else shard_dir_for(out_path)
-    if out_path.exists() and not (resume or overwrite):
+    plan = make_plan(spec, out_path, engine, options or Options())
+    if cluster.block_size is not None and cluster.block_size < 1:
+        raise SpecError(f"block size must be >= 1, got {cluster.block_size}")
+    shards_at = _shard_folder(plan, cluster)
+    infos = _earlier_shards(plan, shards_at)  # checked before anything is touched
+    t0 = time.perf_counter()
+    opened = open_results(plan)
+    close_client: Callable[[], None] | None = None
+    try:
+        n_merged0 = _take_earlier_shards(opened.writer, infos, plan.options.resume)
+        n_done0, todo = remaining(opened.writer)
+        base = dict(
+            path=plan.out_path,
+            n_total=plan.grid.size,
+            n_already_done=n_done0,
+            batch_size=opened.batch_size,
+            n_merged_at_start=n_merged0,
+            recovered=recovered(opened.writer),
+        )
+        if len(todo) == 0:
+            return ClusterReport(
+                **base, n_run=0, n_chunks=0, seconds=time.perf_counter() - t0,
+                first_chunk_seconds=0.0,
+            )  # fmt: skip
+        opened = ready(plan, opened, layout=True)  # a resume: the shards' layout, from the probe
+        client, close_client = _open_client(cluster.address)
+        report = _run_blocks(plan, opened, cluster, client, todo, shards_at)
+        report = replace(report, **base, seconds=time.perf_counter() - t0)
+        with contextlib.suppress(OSError):
+            shards_at.rmdir()  # empty now: every shard was merged
+        return report
+    finally:
+        opened.writer.close()
+        if close_client is not None:
+            close_client()
+
+
+def _shard_folder(plan: Plan, cluster: Cluster) -> Path:
+    if cluster.shard_dir is not None:
+        return Path(cluster.shard_dir)
+    from hafc_jax.io.shards import shard_dir_for
+
+    return shard_dir_for(plan.out_path)
+
+
+def _earlier_shards(plan: Plan, shards_at: Path) -> list:
+    """The shards an earlier run left, each checked (none being written; on a resume, of this
+    spec and code and grid) before anything is touched; an existing results file or shard
+    folder without --resume or --overwrite is refused."""
+    from hafc_jax.io import ResultsFileError
+    from hafc_jax.io.shards import check_shard, list_shards, read_shard
+
+    resume, overwrite = plan.options.resume, plan.options.overwrite
+    if plan.out_path.exists() and not (resume or overwrite):
         raise ResultsFileError(
-            f"{out_path} exists; pass --resume to continue it or --overwrite to replace it"
+            f"{plan.out_path} exists; pass --resume to continue it or --overwrite to replace it"
         )
     _check_shard_folder(shards_at)
-    # Shards left by an earlier run: checked before anything is touched.
     infos = [read_shard(p) for p in list_shards(shards_at)]
     if infos and not (resume or overwrite):
         raise ResultsFileError(
             f"{shards_at} holds {len(infos)} shards of an interrupted cluster sweep; pass "
             "--resume to use them or --overwrite to discard them"
         )
+    mine = code_hash()
     for info in infos:
         if info.writer is not None:
             raise ResultsFileError(
@@ -516,163 +544,87 @@ def run_cluster_sweep(
                 "was changed. Wait for it to finish (or stop it) first"
             )
         if resume:
-            check_shard(info, digest, mine, grid.size)
+            check_shard(info, plan.digest, mine, plan.grid.size)
+    return infos
 
-    t0 = time.perf_counter()
-    stride = spec.output.history_stride
-    layout = attrs = None
-    if resume and out_path.exists():
-        writer = SweepWriter.resume(
-            out_path, digest, lambda a: spec_difference(spec, config_json, a)
-        )
-        given = batch_size is not None
-        try:
-            batch_size = min(batch_size or int(np.asarray(_stored_batch(out_path))), grid.size)
-        except BaseException:
-            writer.close()
-            raise
+
+def _take_earlier_shards(writer, infos: list, resume: bool) -> int:
+    """Merge (on a resume) or discard the earlier shards, holding the results file's lock;
+    returns the rows merged."""
+    from hafc_jax.io.shards import merge_shard, remove_shard
+
+    n = 0
+    for info in infos:
+        if resume:
+            n += merge_shard(writer, info)
+        remove_shard(info.path)
+    return n
+
+
+def _job(plan: Plan, opened: Opened, cluster: Cluster, shards_at: Path) -> Job:
+    compilation_cache = cluster.compilation_cache
+    if compilation_cache is None:
+        import jax
+
+        compilation_cache = bool(jax.config.jax_compilation_cache_dir)
+    engine, mine = plan.engine, code_hash()
+    return Job(
+        config=engine.config,
+        base_params=type(engine.base_params)(
+            **{k: np.asarray(v) for k, v in fields(engine.base_params).items()}
+        ),
+        simulate_batch=engine.simulate_batch,
+        grid=plan.grid,
+        batch_size=int(opened.batch_size),
+        stride=int(plan.stride),
+        histories=plan.histories,
+        layout=opened.layout,
+        attrs={**opened.attrs, "code_hash": mine},
+        shard_dir=str(shards_at.resolve()),
+        code_hash=mine,
+        run_id=uuid.uuid4().hex[:12],
+        compilation_cache=bool(compilation_cache),
+        lock_wait_s=float(cluster.lock_wait_s),
+    )
+
+
+def _run_blocks(plan, opened, cluster, client, todo, shards_at) -> ClusterReport:
+    """The blocks of ``todo`` as tasks on ``client``'s workers, each shard merged as it ends
+    (the report's counts; the caller fills in the rest)."""
+    batch_size = opened.batch_size
+    n_workers = len(_worker_addresses(client))
+    if cluster.block_size is None:
+        block = default_block_chunks(math.ceil(len(todo) / batch_size), n_workers) * batch_size
     else:
-        if prepare is not None:
-            prepare()
-        given = batch_size is not None
-        batch_size, layout, attrs = plan_file(
-            spec,
-            grid,
-            config=config,
-            base_params=base_params,
-            simulate_batch=simulate_batch,
-            batch_size=batch_size,
-            budget_bytes=budget_bytes,
-            cap=cap,
-            digest=digest,
-            config_json=config_json,
-            out_path=out_path,
-            file_cap=file_cap,
-            extra_attrs=extra_attrs,
-        )
-        writer = SweepWriter.create(
-            out_path, layout, attrs, batch_size=batch_size, overwrite=overwrite or resume
-        )
-    close_client: Callable[[], None] | None = None
-    try:
-        n_merged0 = 0
-        for info in infos:  # we hold the results file's lock now
-            if resume:
-                n_merged0 += merge_shard(writer, info)
-            remove_shard(info.path)
-        done = writer.done
-        n_done0 = int(done.sum())
-        todo = np.flatnonzero(done == 0)
-        del done
-        base = dict(
-            path=out_path,
-            n_total=grid.size,
-            n_already_done=n_done0,
-            batch_size=batch_size,
-            n_merged_at_start=n_merged0,
-        )
-        if len(todo) == 0:
-            return ClusterReport(
-                **base,
-                n_run=0,
-                n_chunks=0,
-                seconds=time.perf_counter() - t0,
-                first_chunk_seconds=0.0,
-                **_recovered(writer),
-            )
-        if layout is None:  # a resume with work left: the shards' layout, from the probe
-            if prepare is not None:
-                prepare()
-            budget.check_chunk(
-                (budget.run_history_bytes(config) or 0) + budget.METRIC_BYTES_PER_RUN,
-                batch_size,
-                cap,
-                given=given,
-            )
-            _, layout, attrs = plan_file(
-                spec,
-                grid,
-                config=config,
-                base_params=base_params,
-                simulate_batch=simulate_batch,
-                batch_size=batch_size,
-                budget_bytes=budget_bytes,
-                cap=cap,
-                digest=digest,
-                config_json=config_json,
-                out_path=out_path,
-                file_cap=2**62,  # the file exists already; shards are transient
-                extra_attrs=extra_attrs,
-            )
-        if compilation_cache is None:
-            import jax
-
-            compilation_cache = bool(jax.config.jax_compilation_cache_dir)
-
-        client, close_client = _open_client(cluster)
-        n_workers = len(_worker_addresses(client))
-        if block_size is None:
-            n_chunks = math.ceil(len(todo) / batch_size)
-            block = default_block_chunks(n_chunks, n_workers) * batch_size
-        else:
-            block = math.ceil(block_size / batch_size) * batch_size
-        blocks = plan_blocks(todo, grid.size, batch_size, block)
-        dashboard = _dashboard(client)
-        where = (
-            "local cluster" if str(cluster).startswith("local") else str(client.scheduler.address)
-        )
-        say(
-            f"hafc sweep: {len(blocks)} blocks of up to {block} combinations on {n_workers} "
-            f"Dask workers ({where}); dashboard: "
-            + (dashboard or "none")
-            + ("" if _has_bokeh() else " (its pages need bokeh: pip install bokeh)")
-        )
-        job = Job(
-            config=config,
-            base_params=type(base_params)(
-                **{k: np.asarray(v) for k, v in _fields(base_params).items()}
-            ),
-            simulate_batch=simulate_batch,
-            grid=grid,
-            batch_size=int(batch_size),
-            stride=int(stride),
-            histories=bool(spec.output.histories),
-            layout=layout,
-            attrs={**attrs, "code_hash": mine},
-            shard_dir=str(shards_at.resolve()),
-            code_hash=mine,
-            run_id=uuid.uuid4().hex[:12],
-            compilation_cache=bool(compilation_cache),
-            lock_wait_s=float(lock_wait_s),
-        )
-        shards_at.mkdir(parents=True, exist_ok=True)
-        stats = _drive(
-            client, job, blocks, writer, grid.size, n_done0, out_path, progress, shard_path
-        )
-        tasks, first_dt = stats
-        with_rows = sum(1 for t in tasks if t["n_run"])
-        report = ClusterReport(
-            **base,
-            n_run=int(sum(t["merged"] for t in tasks)),
-            n_chunks=int(sum(math.ceil(t["n_run"] / batch_size) for t in tasks)),
-            seconds=time.perf_counter() - t0,
-            first_chunk_seconds=first_dt,
-            n_workers=n_workers,
-            block_size=block,
-            n_blocks=with_rows,
-            dashboard=dashboard,
-            tasks=tuple(tasks),
-            **_recovered(writer),
-        )
-        try:
-            shards_at.rmdir()  # empty now: every shard was merged
-        except OSError:
-            pass
-        return report
-    finally:
-        writer.close()
-        if close_client is not None:
-            close_client()
+        block = math.ceil(cluster.block_size / batch_size) * batch_size
+    blocks = plan_blocks(todo, plan.grid.size, batch_size, block)
+    dashboard = _dashboard(client)
+    where = "local cluster" if str(cluster.address).startswith("local") else None
+    say = cluster.log or (lambda s: print(s, file=sys.stderr))
+    say(
+        f"hafc sweep: {len(blocks)} blocks of up to {block} combinations on {n_workers} "
+        f"Dask workers ({where or client.scheduler.address}); dashboard: "
+        + (dashboard or "none")
+        + ("" if _has_bokeh() else " (its pages need bokeh: pip install bokeh)")
+    )
+    job = _job(plan, opened, cluster, shards_at)
+    shards_at.mkdir(parents=True, exist_ok=True)
+    tasks, first_dt = _drive(client, job, blocks, opened.writer, plan, plan.grid.size - len(todo))
+    return ClusterReport(
+        path=plan.out_path,
+        n_total=plan.grid.size,
+        n_already_done=0,
+        n_run=int(sum(t["merged"] for t in tasks)),
+        batch_size=batch_size,
+        n_chunks=int(sum(math.ceil(t["n_run"] / batch_size) for t in tasks)),
+        seconds=0.0,
+        first_chunk_seconds=first_dt,
+        n_workers=n_workers,
+        block_size=block,
+        n_blocks=sum(1 for t in tasks if t["n_run"]),
+        dashboard=dashboard,
+        tasks=tuple(tasks),
+    )
 
 
 def _check_shard_folder(d: Path) -> None:
@@ -713,82 +665,95 @@ def _wait_for_tasks(client, run_id: str, timeout_s: float) -> None:
         time.sleep(0.2)
 
 
-def _recovered(writer) -> dict:
-    who = writer.recovered
-    if who is None:
-        return {}
-    return {"recovered": who if isinstance(who, str) else who.describe()}
-
-
 def _the_job(job: Job) -> Job:
     return job
 
 
-def _drive(client, job, blocks, writer, n_total, n_done0, out_path, progress, shard_path):
+class _Progress:
+    """One bar over the grid: the tasks' chunk events as they come, a finished block's rest
+    when its shard is merged (never counted twice)."""
+
+    def __init__(self, plan: Plan, blocks, n_done0: int):
+        from .runner import progress_bar
+
+        self.bar = progress_bar(plan, n_done0)
+        self.todo_of = {start: len(rows) for start, _, rows in blocks}
+        self.counted = dict.fromkeys(self.todo_of, 0)
+        self.finished: set[int] = set()
+        self.lock = threading.Lock()
+
+    def on_event(self, event) -> None:
+        _, msg = event
+        with self.lock:
+            s = int(msg["start"])
+            if s in self.finished or s not in self.counted:
+                return
+            k = min(int(msg["n"]), self.todo_of[s] - self.counted[s])
+            self.counted[s] += k
+            self.bar.update(k)
+
+    def finish(self, s: int) -> None:
+        with self.lock:
+            self.finished.add(s)
+            self.bar.update(self.todo_of[s] - self.counted[s])
+            self.counted[s] = self.todo_of[s]
+
+
+def _submit(client, job: Job, blocks) -> tuple[dict, dict]:
+    """One task per block: (futures by key, submission times by key)."""
+    # The job as a task holding it, not scattered data: Dask's active memory manager drops
+    # the replicas of scattered data down to one, and data that was scattered cannot be
+    # recomputed, so losing the worker that held the last copy cancelled every task left;
+    # a task's result is recomputed from its spec (kept by the scheduler) when it is lost.
+    job_f = client.submit(_the_job, job, key=f"hafc-job-{job.run_id}", pure=False)
+    futures, submitted = {}, {}
+    # The blocks dealt round-robin over the workers present now, as a loose restriction (a
+    # lost worker's blocks go to the others; work stealing may still move them): left to
+    # itself the scheduler placed every block beside the job's one copy (its dependency),
+    # seen in CI as all 7 blocks of a sweep on one of 4 workers.
+    workers = _worker_addresses(client)
+    for i, (start, stop, rows) in enumerate(blocks):
+        fut = client.submit(
+            run_block,
+            job_f,
+            start,
+            stop,
+            rows,
+            key=f"hafc-block-{job.run_id}-{start}",
+            pure=False,
+            priority=-i,  # in grid order
+            workers=[workers[i % len(workers)]] if workers else None,
+            allow_other_workers=True,
+        )
+        futures[fut.key] = fut
+        submitted[fut.key] = time.perf_counter()
+    return futures, submitted
+
+
+def _merge(writer, job: Job, res: dict) -> dict:
+    """A finished task's shard merged into the results file and removed; its bookkeeping."""
+    from hafc_jax.io.shards import merge_shard, read_shard, remove_shard, shard_path
+
+    t1 = time.perf_counter()
+    info = read_shard(shard_path(job.shard_dir, res["start"], res["stop"]))
+    merged = merge_shard(writer, info)
+    remove_shard(info.path)
+    return {**res, "merged": merged, "seconds_merge": time.perf_counter() - t1}
+
+
+def _drive(client, job: Job, blocks, writer, plan: Plan, n_done0: int):
     """Submit one task per block, merge each finished shard, keep one progress bar."""
     from distributed import as_completed
-    from tqdm import tqdm
 
-    from hafc_jax.io.shards import merge_shard, read_shard, remove_shard
-
-    bar = tqdm(
-        total=n_total,
-        initial=n_done0,
-        unit="combo",
-        desc=out_path.name,
-        disable=not progress,
-        file=sys.stderr,
-        dynamic_ncols=True,
-        smoothing=0.1,
-    )
-    todo_of = {start: len(rows) for start, _, rows in blocks}
-    counted = dict.fromkeys(todo_of, 0)
-    finished: set[int] = set()
-    lock = threading.Lock()
-
-    def on_progress(event):
-        _, msg = event
-        with lock:
-            s = int(msg["start"])
-            if s in finished or s not in counted:
-                return
-            k = min(int(msg["n"]), todo_of[s] - counted[s])
-            counted[s] += k
-            bar.update(k)
-
+    progress = _Progress(plan, blocks, n_done0)
     topic = f"{PROGRESS_TOPIC}-{job.run_id}"
-    client.subscribe_topic(topic, on_progress)
+    client.subscribe_topic(topic, progress.on_event)
     t0 = time.perf_counter()
     first_dt = None
     tasks = []
-    futures = {}
+    futures: dict = {}
     try:
-        # The job as a task holding it, not scattered data: Dask's active memory manager drops
-        # the replicas of scattered data down to one, and data that was scattered cannot be
-        # recomputed, so losing the worker that held the last copy cancelled every task left;
-        # a task's result is recomputed from its spec (kept by the scheduler) when it is lost.
-        job_f = client.submit(_the_job, job, key=f"hafc-job-{job.run_id}", pure=False)
-        submitted = {}
-        # The blocks dealt round-robin over the workers present now, as a loose restriction (a
-        # lost worker's blocks go to the others; work stealing may still move them): left to
-        # itself the scheduler placed every block beside the job's one copy (its dependency),
-        # seen in CI as all 7 blocks of a sweep on one of 4 workers.
-        workers = _worker_addresses(client)
-        for i, (start, stop, rows) in enumerate(blocks):
-            fut = client.submit(
-                run_block,
-                job_f,
-                start,
-                stop,
-                rows,
-                key=f"hafc-block-{job.run_id}-{start}",
-                pure=False,
-                priority=-i,  # in grid order
-                workers=[workers[i % len(workers)]] if workers else None,
-                allow_other_workers=True,
-            )
-            futures[fut.key] = fut
-            submitted[fut.key] = time.perf_counter()
+        futures, submitted = _submit(client, job, blocks)
         for fut in as_completed(list(futures.values())):
             try:
                 res = fut.result()
@@ -806,40 +771,25 @@ def _drive(client, job, blocks, writer, n_total, n_done0, out_path, progress, sh
                 raise ClusterError(
                     f"block {start}.. failed on the cluster ({type(exc).__name__}: "
                     f"{' '.join(str(exc).split())[:300]}); the merged blocks are kept in "
-                    f"{out_path}, continue with --resume"
+                    f"{plan.out_path}, continue with --resume"
                 ) from None
-            t1 = time.perf_counter()
-            info = read_shard(shard_path(job.shard_dir, res["start"], res["stop"]))
-            merged = merge_shard(writer, info)
-            remove_shard(info.path)
-            t2 = time.perf_counter()
-            res = {
-                **res,
-                "merged": merged,
-                "seconds_merge": t2 - t1,
-                "seconds_client": t1 - submitted[fut.key],
-            }
-            tasks.append(res)
-            with lock:
-                s = res["start"]
-                finished.add(s)
-                bar.update(todo_of[s] - counted[s])
-                counted[s] = todo_of[s]
+            waited = time.perf_counter() - submitted[fut.key]
+            tasks.append({**_merge(writer, job, res), "seconds_client": waited})
+            progress.finish(res["start"])
             if first_dt is None:
                 first_dt = time.perf_counter() - t0
     except BaseException:
         client.cancel(list(futures.values()))
         raise
     finally:
-        bar.close()
-        try:
+        progress.bar.close()
+        with contextlib.suppress(Exception):  # the connection may be gone
             client.unsubscribe_topic(topic)
-        except Exception:  # the connection may be gone
-            pass
     return tasks, first_dt or 0.0
 
 
 __all__ = [
+    "Cluster",
     "ClusterError",
     "ClusterReport",
     "INSTALL_HINT",

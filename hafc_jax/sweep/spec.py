@@ -291,6 +291,50 @@ def _unknown_axis(name: str, where: str, known: tuple[str, ...]) -> SpecError:
 def parse_spec(data: dict[str, Any], *, where: str = "", source_toml: str = "") -> SweepSpec:
     """Validate a parsed TOML mapping into a :class:`SweepSpec` (errors: one-line SpecError)."""
     prefix = f"{where}: " if where else ""
+    _check_top_keys(data, prefix)
+    groups = data.get("zip", [])
+    if not isinstance(groups, list) or any(not isinstance(g, list) for g in groups):
+        raise SpecError(
+            f'{prefix}zip must be a list of lists of axis names, e.g. [["gamma", "mu"]]'
+        )
+    groups = [list(g) for g in groups]
+    axes = _grid_axes(data["grid"], where, prefix)
+    scenarios = None
+    if "scenarios" in data:  # one more dimension, the last: every design point runs them all
+        try:
+            scenarios = parse_scenarios(data["scenarios"], tuple(a.name for a in axes))
+        except ScenarioError as exc:
+            raise SpecError(f"{prefix}{exc}") from None
+        for name, vals in zip(scenarios.axes, scenarios.values, strict=True):
+            integer = names.field_of(name).integer
+            axes.append(Axis(name=name, values=vals, integer=integer))
+        if len(scenarios.axes) > 1:
+            groups.append(list(scenarios.axes))
+    zipped = _check_zip_groups(groups, axes, prefix)
+    _check_no_duplicates(groups, axes, zipped, prefix)
+    overrides = data.get("overrides", {})
+    if not isinstance(overrides, dict):
+        raise SpecError(f"{prefix}[overrides] must be a table")
+    figures = data.get("figure", [])
+    if not isinstance(figures, list):
+        raise SpecError(f"{prefix}figure must be an array of tables ([[figure]])")
+    output = _output(data.get("output", {}), prefix)
+    figs = tuple(_validated(FigureSpec, f, f"{prefix}figure[{i}]") for i, f in enumerate(figures))
+    return SweepSpec(
+        name=data["name"],
+        description=str(data.get("description", "")),
+        base=data["base"],
+        overrides=overrides,
+        axes=tuple(axes),
+        zip=tuple(tuple(g) for g in groups),
+        output=output,
+        figures=figs,
+        source_toml=source_toml,
+        scenarios=scenarios,
+    )
+
+
+def _check_top_keys(data: dict[str, Any], prefix: str) -> None:
     unknown = set(data) - set(_TOP_KEYS)
     if unknown:
         raise SpecError(
@@ -304,13 +348,10 @@ def parse_spec(data: dict[str, Any], *, where: str = "", source_toml: str = "") 
     grid = data.get("grid")
     if not isinstance(grid, dict) or not grid:
         raise SpecError(f"{prefix}missing or empty [grid] table (give at least one axis)")
+
+
+def _grid_axes(grid: dict[str, Any], where: str, prefix: str) -> list[Axis]:
     axes = []
-    groups = data.get("zip", [])
-    if not isinstance(groups, list) or any(not isinstance(g, list) for g in groups):
-        raise SpecError(
-            f'{prefix}zip must be a list of lists of axis names, e.g. [["gamma", "mu"]]'
-        )
-    groups = [list(g) for g in groups]
     for name, raw in grid.items():
         if name in GROUP_AXES:  # kp = [...]: one axis; each run's kp_p, kp_q, kp_r take it
             members = GROUP_AXES[name]
@@ -324,17 +365,12 @@ def parse_spec(data: dict[str, Any], *, where: str = "", source_toml: str = "") 
         axes.append(
             Axis(name=name, values=_axis_values(name, raw, prefix), integer=name in INT_AXES)
         )
-    scenarios = None
-    if "scenarios" in data:  # one more dimension, the last: every design point runs them all
-        try:
-            scenarios = parse_scenarios(data["scenarios"], tuple(a.name for a in axes))
-        except ScenarioError as exc:
-            raise SpecError(f"{prefix}{exc}") from None
-        for name, vals in zip(scenarios.axes, scenarios.values, strict=True):
-            integer = names.field_of(name).integer
-            axes.append(Axis(name=name, values=vals, integer=integer))
-        if len(scenarios.axes) > 1:
-            groups.append(list(scenarios.axes))
+    return axes
+
+
+def _check_zip_groups(groups: list[list], axes: list[Axis], prefix: str) -> set[str]:
+    """Each zip group names two or more axes of the grid, of one length, in no other group;
+    returns the zipped axes."""
     seen: set[str] = set()
     lengths = {a.name: len(a.values) for a in axes}
     for g in groups:
@@ -349,11 +385,14 @@ def parse_spec(data: dict[str, Any], *, where: str = "", source_toml: str = "") 
         if len({lengths[n] for n in g}) != 1:
             sizes = ", ".join(f"{n}: {lengths[n]}" for n in g)
             raise SpecError(f"{prefix}zipped axes must have the same length ({sizes})")
+    return seen
 
-    # Duplicate values would make two identical combinations: checked per grid dimension
-    # (a zipped axis may repeat a value as long as the tuples differ).
+
+def _check_no_duplicates(groups, axes: list[Axis], zipped: set[str], prefix: str) -> None:
+    """Duplicate values would make two identical combinations: checked per grid dimension
+    (a zipped axis may repeat a value as long as the tuples differ)."""
     by_name = {a.name: a.values for a in axes}
-    for dim in [g for g in groups] + [[a.name] for a in axes if a.name not in seen]:
+    for dim in [g for g in groups] + [[a.name] for a in axes if a.name not in zipped]:
         tuples = list(zip(*(by_name[n] for n in dim), strict=True))
         if len(set(tuples)) != len(tuples):
             dup = sorted({t for t in tuples if tuples.count(t) > 1})
@@ -361,13 +400,9 @@ def parse_spec(data: dict[str, Any], *, where: str = "", source_toml: str = "") 
             name = dim[0] if len(dim) == 1 else "zip " + "+".join(dim)
             raise SpecError(f"{prefix}grid.{name}: duplicate values {dup_txt}")
 
-    overrides = data.get("overrides", {})
-    if not isinstance(overrides, dict):
-        raise SpecError(f"{prefix}[overrides] must be a table")
-    figures = data.get("figure", [])
-    if not isinstance(figures, list):
-        raise SpecError(f"{prefix}figure must be an array of tables ([[figure]])")
-    output = _validated(OutputSpec, data.get("output", {}), f"{prefix}output")
+
+def _output(raw, prefix: str) -> OutputSpec:
+    output = _validated(OutputSpec, raw, f"{prefix}output")
     if output.history_stride < 1:
         raise SpecError(f"{prefix}output.history_stride must be >= 1")
     if output.gradients or output.objective:
@@ -377,19 +412,7 @@ def parse_spec(data: dict[str, Any], *, where: str = "", source_toml: str = "") 
             check_gradient_names(output.gradients, output.objective)
         except SpecError as exc:
             raise SpecError(f"{prefix}{exc}") from None
-    figs = tuple(_validated(FigureSpec, f, f"{prefix}figure[{i}]") for i, f in enumerate(figures))
-    return SweepSpec(
-        name=data["name"],
-        description=str(data.get("description", "")),
-        base=data["base"],
-        overrides=overrides,
-        axes=tuple(axes),
-        zip=tuple(tuple(g) for g in groups),
-        output=output,
-        figures=figs,
-        source_toml=source_toml,
-        scenarios=scenarios,
-    )
+    return output
 
 
 def check_against_config(spec: SweepSpec, config) -> None:
