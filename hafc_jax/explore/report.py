@@ -497,7 +497,7 @@ def _tune_layout(path: Path):
     feasible = feasible_under(ds["quantities"].values, ds["status"].values, qn, in_use,
                               predictor_of(qn))  # fmt: skip
     figs = [_paths_figure(ds, names, coords, feasible, best)] if len(names) >= 2 else []
-    side = _history_figures(ds, qn, limits, verify.get("limits", {}))
+    side = _tune_history_figures(ds, qn, limits, verify.get("limits", {}))
     text = f"<h2>tune: {ds.attrs.get('name', path.name)}</h2><p>{path.name}; parameters "
     text += ", ".join(names) + ". "
     if best:
@@ -586,7 +586,7 @@ def _draw_objective_map(m, ds, shown: list) -> None:
                   line_width=2)  # fmt: skip
 
 
-def _history_figures(ds, qn: list, limits: list, used: dict) -> list:
+def _tune_history_figures(ds, qn: list, limits: list, used: dict) -> list:
     """The objective per iteration, and each constrained quantity per iteration with its limit
     (and, dotted, the limit in use after verification where that moved it)."""
     from bokeh.models import Span
