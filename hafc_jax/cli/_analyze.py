@@ -165,62 +165,29 @@ def analyze_file(path, gamma_mode: str | None = None, aircraft: bool = True) -> 
     import numpy as np
 
     from hafc_jax.analysis import analyze
-    from hafc_jax.analysis.excitation import (
-        DEFAULT_GAMMA_MODE,
-        config_law,
-        law_label,
-        learning_inputs,
-        pe_levels,
-    )
+    from hafc_jax.analysis.excitation import DEFAULT_GAMMA_MODE, law_label, learning_inputs
     from hafc_jax.analysis.flat import field_origins, flatten_analysis
     from hafc_jax.cli.errors import UserError
     from hafc_jax.io import Results, ResultsFileError
     from hafc_jax.io.analysis_store import write_analysis
-    from hafc_jax.tuning.objective import LEARNING_FIELDS
 
     gamma_mode = gamma_mode or DEFAULT_GAMMA_MODE
     try:
         with Results(path) as res:
-            cfg = sweep_config(res)
-            try:
-                law = config_law(cfg)
-            except ValueError as exc:
-                raise UserError(str(exc)) from None
-            rows = np.flatnonzero(res.done)
-            if rows.size == 0:
-                raise UserError(f"{path}: no combination is done yet; nothing to analyse")
-            names = ("pe_alpha0", "pe_alpha1", "pe_gamma")
-            missing = [m for m in names if m not in res.metric_names]
-            if missing:
-                raise UserError(f"{path}: metrics {', '.join(missing)} missing (old closed loop?)")
-            pe = pe_levels(*(res.metric(m)[rows] for m in names), gamma_mode=gamma_mode)
-            params = {}
-            for k in LEARNING_FIELDS:  # a file from before a law's field existed lacks it
-                try:
-                    params[k] = res.param(k)[rows]
-                except (KeyError, ResultsFileError):
-                    continue
-            # per-run gains where the file has them (Kp, Ki are run parameters: sweepable)
-            gains = {}
-            for stem in ("kp", "ki"):
-                try:
-                    cols = [res.param(f"{stem}_{a}")[rows] for a in "pqr"]
-                except (KeyError, ResultsFileError):  # a file from before gains were per run
-                    continue
-                gains[stem] = np.stack(cols, axis=-1)
-            status = res.metric("status")[rows] if "status" in res.metric_names else None
-            run_columns = _run_columns(res, rows)
-            config_json = res.attr("config_json")
+            inp = _analysis_inputs(res, path, gamma_mode)
     except ResultsFileError as exc:
         raise UserError(str(exc)) from None
     _check_can_write(path)  # before the analysis runs, not after
-    learn = learning_inputs(params, law)
+    cfg, law, rows, gains = inp["cfg"], inp["law"], inp["rows"], inp["gains"]
+    learn = learning_inputs(inp["params"], law)
     kp = gains.get("kp", np.asarray(cfg["kp"])[None, :])
     ki = gains.get("ki", np.asarray(cfg["ki"])[None, :])
-    result = analyze(kp, ki, law=law, **learn, **pe)
+    result = analyze(kp, ki, law=law, **learn, **inp["pe"])
     out = flatten_analysis(result)
     if aircraft:
-        aircraft, aircraft_note = aircraft_fields(config_json, run_columns, result.coupling)
+        aircraft, aircraft_note = aircraft_fields(
+            inp["config_json"], inp["run_columns"], result.coupling
+        )
     else:
         aircraft, aircraft_note = {}, "not asked for (hafc analyze --no-aircraft)"
     out.update(aircraft)
@@ -232,7 +199,7 @@ def analyze_file(path, gamma_mode: str | None = None, aircraft: bool = True) -> 
         "docs/analysis.md",
         "equations": "direct (31),(36); indirect (61),(63); hybrid RLS (72),(73)",
     }
-    if status is not None and np.any(status != 0):
+    if inp["status"] is not None and np.any(inp["status"] != 0):
         attrs["note"] = "PE levels of failed runs (status != 0) are from their frozen states"
     if aircraft_note:
         attrs["aircraft_note"] = aircraft_note
@@ -248,6 +215,51 @@ def analyze_file(path, gamma_mode: str | None = None, aircraft: bool = True) -> 
         "aircraft": aircraft,
         "aircraft_note": aircraft_note,
     }
+
+
+def _analysis_inputs(res, path, gamma_mode: str) -> dict:
+    """What the analysis reads from an open results file: its config and law, the done rows,
+    their PE levels, learning rates, per-run gains (where the file has them), status, run
+    parameters and the config's JSON. A file it cannot analyse is one line (UserError)."""
+    import numpy as np
+
+    from hafc_jax.analysis.excitation import config_law, pe_levels
+    from hafc_jax.cli.errors import UserError
+    from hafc_jax.io import ResultsFileError
+    from hafc_jax.tuning.objective import LEARNING_FIELDS
+
+    cfg = sweep_config(res)
+    try:
+        law = config_law(cfg)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    rows = np.flatnonzero(res.done)
+    if rows.size == 0:
+        raise UserError(f"{path}: no combination is done yet; nothing to analyse")
+    names = ("pe_alpha0", "pe_alpha1", "pe_gamma")
+    missing = [m for m in names if m not in res.metric_names]
+    if missing:
+        raise UserError(f"{path}: metrics {', '.join(missing)} missing (old closed loop?)")
+    pe = pe_levels(*(res.metric(m)[rows] for m in names), gamma_mode=gamma_mode)
+    params = {}
+    for k in LEARNING_FIELDS:  # a file from before a law's field existed lacks it
+        try:
+            params[k] = res.param(k)[rows]
+        except (KeyError, ResultsFileError):
+            continue
+    # per-run gains where the file has them (Kp, Ki are run parameters: sweepable)
+    gains = {}
+    for stem in ("kp", "ki"):
+        try:
+            cols = [res.param(f"{stem}_{a}")[rows] for a in "pqr"]
+        except (KeyError, ResultsFileError):  # a file from before gains were per run
+            continue
+        gains[stem] = np.stack(cols, axis=-1)
+    return {
+        "cfg": cfg, "law": law, "rows": rows, "pe": pe, "params": params, "gains": gains,
+        "status": res.metric("status")[rows] if "status" in res.metric_names else None,
+        "run_columns": _run_columns(res, rows), "config_json": res.attr("config_json"),
+    }  # fmt: skip
 
 
 def _run_columns(res, rows) -> dict:

@@ -99,11 +99,6 @@ def run_default_job(args, run_spec, curves_spec=None, map_spec=None, delay_margi
     """The main job (module docstring); ``run_spec(args)`` runs one sweep spec (``hafc sweep``'s
     own: ``cli._sweep.run``, given so that this module does not import it back)."""
     from hafc_jax.cli._analyze import analyze_file
-    from hafc_jax.cli.errors import UserError
-    from hafc_jax.io import Results, ResultsFileError
-    from hafc_jax.io.analysis_store import read_analysis
-    from hafc_jax.plotting import save
-    from hafc_jax.plotting.sweep_figures import FigureError, figure, heatmap_figure, select
     from hafc_jax.sweep.spec import (
         DEFAULT_DELAY_MARGIN_S,
         DEFAULT_OUTPUT,
@@ -125,44 +120,7 @@ def run_default_job(args, run_spec, curves_spec=None, map_spec=None, delay_margi
     # loop (about a minute for the 1,024 runs) is `hafc analyze FILE` away
     summary = analyze_file(p["map"], aircraft=False)
     print(f"{p['map']}: analysis/ written for {summary['n']} combinations (law {summary['law']})")
-    try:
-        fields, _ = read_analysis(p["map"])
-        with Results(p["curves"]) as res:
-            save(
-                figure(
-                    res,
-                    "time",
-                    title="Fig. 4: pitch rate, direct adaptive law (μ = 0), damaged GTM",
-                ),
-                p["time"],
-            )
-        with Results(p["map"]) as res:
-            best = best_combinations(res, fields, delay_margin_s)
-            b = best["best_keeping_margin"]
-            req = f"{delay_margin_s * 1e3:.0f} ms"
-            marks = [(b["gamma"], b["mu"], f"lowest ISE keeping a {req} delay margin")] if b else []
-            combos = select(res, [])
-            for key, metric, what in (
-                ("ise", "ise:q", "pitch-rate ISE, (rad/s)$^2$ s"),
-                ("hf", "hf_fraction", "HF fraction of the pitch-rate error"),
-                ("delay", "plant_delay_margin_s:q", "predicted delay margin at the plant, s"),
-            ):
-                fig = heatmap_figure(
-                    res,
-                    combos,
-                    metric=metric,
-                    x="gamma",
-                    y="mu",
-                    title=f"Direct law on the damaged GTM: {what}",
-                    marks=marks,
-                    contour=(delay_margin_s, f"predicted delay margin = {req}")
-                    if key == "delay"
-                    else None,
-                )
-                save(fig, p[key])
-            config = json.loads(res.attr("config_json"))
-    except (FigureError, ResultsFileError, KeyError) as exc:
-        raise UserError(str(exc)) from None
+    best, config = _figures(p, delay_margin_s)
     from hafc_jax.explore.report import write_report
 
     write_report(p["map"], p["report"])
@@ -190,3 +148,46 @@ def run_default_job(args, run_spec, curves_spec=None, map_spec=None, delay_margi
         f"summary {p['summary']}"
     )
     return 0
+
+
+def _figures(p: dict, delay_margin_s: float):
+    """Fig. 4's time history and the three maps (ISE, HF, predicted delay margin, the best
+    design keeping the margin marked); returns the best designs and the map's config."""
+    from hafc_jax.cli.errors import UserError
+    from hafc_jax.io import Results, ResultsFileError
+    from hafc_jax.io.analysis_store import read_analysis
+    from hafc_jax.plotting import save
+    from hafc_jax.plotting.sweep_figures import FigureError, figure, heatmap_figure, select
+
+    try:
+        fields, _ = read_analysis(p["map"])
+        with Results(p["curves"]) as res:
+            title = "Fig. 4: pitch rate, direct adaptive law (μ = 0), damaged GTM"
+            save(figure(res, "time", title=title), p["time"])
+        with Results(p["map"]) as res:
+            best = best_combinations(res, fields, delay_margin_s)
+            b = best["best_keeping_margin"]
+            req = f"{delay_margin_s * 1e3:.0f} ms"
+            marks = [(b["gamma"], b["mu"], f"lowest ISE keeping a {req} delay margin")] if b else []
+            combos = select(res, [])
+            for key, metric, what in (
+                ("ise", "ise:q", "pitch-rate ISE, (rad/s)$^2$ s"),
+                ("hf", "hf_fraction", "HF fraction of the pitch-rate error"),
+                ("delay", "plant_delay_margin_s:q", "predicted delay margin at the plant, s"),
+            ):
+                contour = (delay_margin_s, f"predicted delay margin = {req}")
+                fig = heatmap_figure(
+                    res,
+                    combos,
+                    metric=metric,
+                    x="gamma",
+                    y="mu",
+                    title=f"Direct law on the damaged GTM: {what}",
+                    marks=marks,
+                    contour=contour if key == "delay" else None,
+                )
+                save(fig, p[key])
+            config = json.loads(res.attr("config_json"))
+    except (FigureError, ResultsFileError, KeyError) as exc:
+        raise UserError(str(exc)) from None
+    return best, config

@@ -72,10 +72,62 @@ def linearize_report(damage: int, eas_kt: float, altitude_ft: float) -> dict:
     """Trim, check it, linearise; the report as plain Python numbers. Raises UserError."""
     import numpy as np
 
-    from ..aircraft import KT_TO_FPS, default_actuator_params, linearize, load_gtm, trim
-    from .errors import UserError
+    from ..aircraft import linearize, load_gtm
 
     gtm = load_gtm()
+    tr = _checked_trim(gtm, damage, eas_kt, altitude_ft)
+    lin = linearize(gtm, tr)
+
+    def mat(a):
+        return np.asarray(a).tolist()
+
+    from ..aircraft.modes import open_loop_modes
+
+    return {
+        "damage_case": damage,
+        "eas_kt": eas_kt,
+        "altitude_ft": altitude_ft,
+        "trim": _trim_numbers(tr),
+        "modes": open_loop_modes(lin.A, lin.lon_A, lin.lat_A, float(tr.tas)),
+        "longitudinal": _block(
+            ["V_ftps", "alpha_rad", "q_radps", "theta_rad"], ["elevator_deg"],
+            lin.lon_A, lin.lon_B, "deg",
+        ),
+        "lateral": _block(
+            ["beta_rad", "p_radps", "r_radps", "phi_rad"], ["aileron_deg", "rudder_deg"],
+            lin.lat_A, lin.lat_B, "deg",
+        ),
+        "full": _block(
+            ["V_ftps", "alpha_rad", "beta_rad", "p_radps", "q_radps", "r_radps", "phi_rad",
+             "theta_rad"],
+            ["aileron_rad", "elevator_rad", "rudder_rad"], lin.A, lin.B, "rad",
+        ),
+        "rate_form": {
+            "equation": "omega_dot = A1 omega + A2 x + B delta (Eq. (1))",
+            "rates": ["p_radps", "q_radps", "r_radps"],
+            "x": ["dV_ftps", "dalpha_rad", "dbeta_rad"],
+            "inputs": ["aileron_rad", "elevator_rad", "rudder_rad"],
+            "units": {"A1": "1/s", "A2": "rad/s^2 per [ft/s, rad, rad]",
+                      "B": "rad/s^2 per rad of surface"},
+            "A1": mat(lin.A1),
+            "A2": mat(lin.A2),
+            "B": mat(lin.B_omega),
+        },
+    }  # fmt: skip
+
+
+STATE_UNITS = {"V": "ft/s", "alpha": "rad", "beta": "rad", "p": "rad/s", "q": "rad/s",
+               "r": "rad/s", "phi": "rad", "theta": "rad"}  # fmt: skip
+
+
+def _checked_trim(gtm, damage: int, eas_kt: float, altitude_ft: float):
+    """The trim, refused in one line (UserError) where it does not converge or its surfaces or
+    throttle are outside their limits."""
+    import numpy as np
+
+    from ..aircraft import default_actuator_params, trim
+    from .errors import UserError
+
     tr = trim(gtm, eas_kt, altitude_ft, damage)
     residual = float(np.max(np.abs(np.asarray(tr.residual))))
     surfaces = np.asarray(tr.controls.surfaces)
@@ -94,77 +146,50 @@ def linearize_report(damage: int, eas_kt: float, altitude_ft: float) -> dict:
             )
     if not 0.0 <= throttle <= 100.0:
         raise UserError(f"{where} does not trim within limits: throttle {throttle:.1f}%")
-    lin = linearize(gtm, tr)
+    return tr
 
-    def mat(a):
-        return np.asarray(a).tolist()
 
-    trim_out = {
+def _trim_numbers(tr) -> dict:
+    """The trim's angles (deg), throttle, true airspeed and largest residual."""
+    import numpy as np
+
+    from ..aircraft import KT_TO_FPS
+
+    surfaces = np.asarray(tr.controls.surfaces)
+    return {
         "alpha_deg": float(np.rad2deg(tr.alpha)),
         "elevator_deg": float(np.rad2deg(surfaces[1])),
         "aileron_deg": float(np.rad2deg(surfaces[0])),
         "rudder_deg": float(np.rad2deg(surfaces[2])),
-        "throttle_pct": throttle,
+        "throttle_pct": float(np.asarray(tr.controls.throttle_pct)[0]),
         "tas_kt": float(tr.tas) / KT_TO_FPS,
         "beta_deg": float(np.rad2deg(tr.beta)),
         "phi_deg": float(np.rad2deg(tr.phi)),
         "theta_deg": float(np.rad2deg(tr.theta)),
-        "residual_max": residual,
+        "residual_max": float(np.max(np.abs(np.asarray(tr.residual)))),
     }
-    state_units = {"V": "ft/s", "alpha": "rad", "beta": "rad", "p": "rad/s", "q": "rad/s",
-                   "r": "rad/s", "phi": "rad", "theta": "rad"}  # fmt: skip
 
-    def block(states, inputs, A, B, input_unit):
-        n, m = np.asarray(A).shape[0], np.asarray(B).shape[1]
-        return {
-            "states": list(states),
-            "inputs": list(inputs),
-            "outputs": list(states),
-            "units": {
-                "states": [state_units[s.split("_")[0]] for s in states],
-                "inputs": input_unit,
-                "A": "d(state dot)/d(state), 1/s per the state units",
-                "B": f"d(state dot)/d(input), per {input_unit} of surface",
-            },
-            "A": mat(A),
-            "B": mat(B),
-            "C": np.eye(n).tolist(),
-            "D": np.zeros((n, m)).tolist(),
-        }
 
-    from ..aircraft.modes import open_loop_modes
+def _block(states, inputs, A, B, input_unit) -> dict:
+    """One state-space block of the report (C the identity, D zero), with its units."""
+    import numpy as np
 
+    n, m = np.asarray(A).shape[0], np.asarray(B).shape[1]
     return {
-        "damage_case": damage,
-        "eas_kt": eas_kt,
-        "altitude_ft": altitude_ft,
-        "trim": trim_out,
-        "modes": open_loop_modes(lin.A, lin.lon_A, lin.lat_A, float(tr.tas)),
-        "longitudinal": block(
-            ["V_ftps", "alpha_rad", "q_radps", "theta_rad"], ["elevator_deg"],
-            lin.lon_A, lin.lon_B, "deg",
-        ),
-        "lateral": block(
-            ["beta_rad", "p_radps", "r_radps", "phi_rad"], ["aileron_deg", "rudder_deg"],
-            lin.lat_A, lin.lat_B, "deg",
-        ),
-        "full": block(
-            ["V_ftps", "alpha_rad", "beta_rad", "p_radps", "q_radps", "r_radps", "phi_rad",
-             "theta_rad"],
-            ["aileron_rad", "elevator_rad", "rudder_rad"], lin.A, lin.B, "rad",
-        ),
-        "rate_form": {
-            "equation": "omega_dot = A1 omega + A2 x + B delta (Eq. (1))",
-            "rates": ["p_radps", "q_radps", "r_radps"],
-            "x": ["dV_ftps", "dalpha_rad", "dbeta_rad"],
-            "inputs": ["aileron_rad", "elevator_rad", "rudder_rad"],
-            "units": {"A1": "1/s", "A2": "rad/s^2 per [ft/s, rad, rad]",
-                      "B": "rad/s^2 per rad of surface"},
-            "A1": mat(lin.A1),
-            "A2": mat(lin.A2),
-            "B": mat(lin.B_omega),
+        "states": list(states),
+        "inputs": list(inputs),
+        "outputs": list(states),
+        "units": {
+            "states": [STATE_UNITS[s.split("_")[0]] for s in states],
+            "inputs": input_unit,
+            "A": "d(state dot)/d(state), 1/s per the state units",
+            "B": f"d(state dot)/d(input), per {input_unit} of surface",
         },
-    }  # fmt: skip
+        "A": np.asarray(A).tolist(),
+        "B": np.asarray(B).tolist(),
+        "C": np.eye(n).tolist(),
+        "D": np.zeros((n, m)).tolist(),
+    }
 
 
 def _print_text(rep: dict) -> None:

@@ -61,75 +61,23 @@ def find_sweeps_dir(given: str | None) -> Path:
 def run(args) -> int:
     from hafc_jax.cli._sweep import parse_batch_size, parse_sets
     from hafc_jax.cli.errors import UserError
-    from hafc_jax.io import Results, ResultsFileError
-    from hafc_jax.plotting import OutputPathError, check_output_dir, save
-    from hafc_jax.plotting.sweep_figures import FigureError, figure
-    from hafc_jax.sweep import Engine, Options, SpecError, load_spec, run_sweep
-    from hafc_jax.sweep.backend import closed_loop_backend, prepare
+    from hafc_jax.io import ResultsFileError
+    from hafc_jax.sweep import Options, SpecError
 
     batch_size = parse_batch_size(args.batch_size)
     sets = parse_sets(args.sets)
-    specs = sorted(find_sweeps_dir(args.sweeps).glob("*.toml"))
-    if args.only:
-        specs = [s for s in specs if any(s.name.startswith(o) for o in args.only)]
-    if not specs:
-        raise UserError("no sweep spec selected")
+    specs = _selected_specs(args)
     out_dir, res_dir = Path(args.out), Path(args.results_dir)
-    try:
-        check_output_dir(out_dir)  # before any sweep runs
-    except OutputPathError as exc:
-        raise UserError(f"--out: {exc}") from None
-    from hafc_jax.sweep.budget import check_writable
-
-    try:  # the results directory too, before any plant is built
-        for path in specs:
-            check_writable(res_dir / f"{path.stem}.h5")
-    except SpecError as exc:
-        raise UserError(f"--results-dir: {exc}") from None
-    written = []
+    _check_outputs(specs, out_dir, res_dir)
+    options = Options(batch_size=batch_size, resume=not args.overwrite, overwrite=args.overwrite,
+                      progress=not args.no_progress)  # fmt: skip
     first_config = None
     for path in specs:
         try:
-            spec = load_spec(path).with_overrides(sets)
-            h5 = res_dir / f"{path.stem}.h5"
-            config, params, sim, base = closed_loop_backend(spec, path)
-            first_config = first_config or config
-            report = run_sweep(
-                spec,
-                h5,
-                Engine(config, params, sim, prepare=prepare(config)),
-                Options(
-                    batch_size=batch_size,
-                    resume=not args.overwrite,
-                    overwrite=args.overwrite,
-                    progress=not args.no_progress,
-                    extra_attrs={"config_path": str(base)},
-                ),
-            )
-            print(f"{h5}: {report.n_run} run, {report.n_already_done} already done")
-            with Results(h5) as res:
-                for fs in spec.figures:
-                    try:
-                        fig = figure(
-                            res,
-                            fs.kind,
-                            select_text=fs.select,
-                            component=fs.component,
-                            weights=fs.weights,
-                            metric=fs.metric,
-                            x=fs.x,
-                            y=fs.y,
-                            title=fs.title,
-                        )
-                    except FigureError as exc:
-                        raise UserError(f"{path.name}: figure {fs.file}: {exc}") from None
-                    try:
-                        written.append(save(fig, out_dir / fs.file))
-                    except OutputPathError as exc:
-                        raise UserError(f"{path.name}: figure {fs.file}: {exc}") from None
-                    print(written[-1])
+            config = _sweep_and_figures(path, sets, res_dir, out_dir, options)
         except (SpecError, ResultsFileError) as exc:
             raise UserError(str(exc)) from None
+        first_config = first_config or config
     _paper_root_loci(out_dir, first_config, args.only)
     from hafc_jax.sweep import claims
 
@@ -139,6 +87,67 @@ def run(args) -> int:
     for c in table:
         print(f"  {c.id}: {c.verdict}")
     return 0
+
+
+def _selected_specs(args) -> list[Path]:
+    """The sweeps directory's specs, those ``--only`` names (a prefix each)."""
+    from hafc_jax.cli.errors import UserError
+
+    specs = sorted(find_sweeps_dir(args.sweeps).glob("*.toml"))
+    if args.only:
+        specs = [s for s in specs if any(s.name.startswith(o) for o in args.only)]
+    if not specs:
+        raise UserError("no sweep spec selected")
+    return specs
+
+
+def _check_outputs(specs: list[Path], out_dir: Path, res_dir: Path) -> None:
+    """The figures' folder and every results file writable, before any sweep runs or any plant
+    is built."""
+    from hafc_jax.cli.errors import UserError
+    from hafc_jax.plotting import OutputPathError, check_output_dir
+    from hafc_jax.sweep import SpecError
+    from hafc_jax.sweep.budget import check_writable
+
+    try:
+        check_output_dir(out_dir)
+    except OutputPathError as exc:
+        raise UserError(f"--out: {exc}") from None
+    try:
+        for path in specs:
+            check_writable(res_dir / f"{path.stem}.h5")
+    except SpecError as exc:
+        raise UserError(f"--results-dir: {exc}") from None
+
+
+def _sweep_and_figures(path: Path, sets: dict, res_dir: Path, out_dir: Path, options):
+    """One spec's sweep (resumed where its file exists) and its figures; returns its config."""
+    from dataclasses import replace
+
+    from hafc_jax.cli.errors import UserError
+    from hafc_jax.io import Results
+    from hafc_jax.plotting import OutputPathError, save
+    from hafc_jax.plotting.sweep_figures import FigureError, figure
+    from hafc_jax.sweep import Engine, load_spec, run_sweep
+    from hafc_jax.sweep.backend import closed_loop_backend, prepare
+
+    spec = load_spec(path).with_overrides(sets)
+    h5 = res_dir / f"{path.stem}.h5"
+    config, params, sim, base = closed_loop_backend(spec, path)
+    engine = Engine(config, params, sim, prepare=prepare(config))
+    options = replace(options, extra_attrs={"config_path": str(base)})
+    report = run_sweep(spec, h5, engine, options)
+    print(f"{h5}: {report.n_run} run, {report.n_already_done} already done")
+    with Results(h5) as res:
+        for fs in spec.figures:
+            try:
+                fig = figure(res, fs.kind, select_text=fs.select, component=fs.component,
+                             weights=fs.weights, metric=fs.metric, x=fs.x, y=fs.y,
+                             title=fs.title)  # fmt: skip
+                print(save(fig, out_dir / fs.file))
+            except (FigureError, OutputPathError) as exc:
+                raise UserError(f"{path.name}: figure {fs.file}: {exc}") from None
+    return config
 
 
 def _paper_root_loci(out_dir: Path, config, only) -> None:

@@ -30,12 +30,25 @@ from pathlib import Path
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "study",
-        help="run a study behind the README's numbers (prediction, claims)",
+        help="run a study behind the README's numbers (prediction, claims, robust, laws, "
+        "aircraft, turbulence)",
         description="The studies behind the README's numbers: prediction (predicted vs "
-        "simulated delay margins and frequencies) and claims (the paper's C1-C6 from the "
-        "sweep files of `hafc paper`).",
+        "simulated delay margins and frequencies), claims (the paper's C1-C6 from the sweep "
+        "files of `hafc paper`), robust (the single-case design against the robust one), laws "
+        "(every law robust-tuned: the law table), aircraft (both delay-margin predictors "
+        "against simulation) and turbulence (Gamma in Dryden turbulence).",
     )
     sub = p.add_subparsers(dest="study", metavar="STUDY")
+    _add_prediction(sub)
+    _add_claims(sub)
+    _add_robust(sub)
+    _add_laws(sub)
+    _add_aircraft(sub)
+    _add_turbulence(sub)
+    p.set_defaults(func=lambda args: _usage(p))
+
+
+def _add_prediction(sub) -> None:
     pr = sub.add_parser(
         "prediction",
         help="predicted vs simulated delay margin and frequency (docs/analysis.md)",
@@ -53,6 +66,9 @@ def add_parser(subparsers) -> None:
                     help="output folder (default out/study; --out docs/figures rewrites the "
                     "committed figures)")  # fmt: skip
     pr.set_defaults(func=run_prediction)
+
+
+def _add_claims(sub) -> None:
     cl = sub.add_parser(
         "claims",
         help="the paper's claims C1-C6 from hafc paper's sweep files",
@@ -69,6 +85,9 @@ def add_parser(subparsers) -> None:
         "claims.MIN_DURATION_S)",
     )
     cl.set_defaults(func=run_claims)
+
+
+def _add_robust(sub) -> None:
     rb = sub.add_parser(
         "robust",
         help="the single-case design against the robust design over damage cases and speeds",
@@ -88,6 +107,9 @@ def add_parser(subparsers) -> None:
                     help="the requirement on plant_delay_margin_s:q, s (default 0.05)")  # fmt: skip
     rb.add_argument("--out", default="out/study", help="where robust_direct.{json,md} go")
     rb.set_defaults(func=run_robust)
+
+
+def _add_laws(sub) -> None:
     lw = sub.add_parser(
         "laws",
         help="every law robust-tuned for the same scenarios and requirement (the law table)",
@@ -101,6 +123,9 @@ def add_parser(subparsers) -> None:
     lw.add_argument("--laws", default="", help="comma-separated cases (default: all)")
     lw.add_argument("--out", default="out/study", help="where robust_laws.{json,md} go")
     lw.set_defaults(func=run_laws)
+
+
+def _add_aircraft(sub) -> None:
     ac = sub.add_parser(
         "aircraft",
         help="both delay-margin predictors against simulation over damage cases 0-6 x 3 speeds",
@@ -112,6 +137,9 @@ def add_parser(subparsers) -> None:
     ac.add_argument("--quick", action="store_true", help="a smoke run")
     ac.add_argument("--out", default="out/study", help="where aircraft_prediction.{json,md} go")
     ac.set_defaults(func=run_aircraft)
+
+
+def _add_turbulence(sub) -> None:
     tu = sub.add_parser(
         "turbulence",
         help="the direct law's Gamma in Dryden turbulence of every intensity (docs/study.md)",
@@ -123,7 +151,6 @@ def add_parser(subparsers) -> None:
     tu.add_argument("--results", default="out/turbulence_gamma.h5", help="its results file")
     tu.add_argument("--out", default="out/study", help="where turbulence_gamma.{json,md} go")
     tu.set_defaults(func=run_turbulence)
-    p.set_defaults(func=lambda args: _usage(p))
 
 
 def _usage(p) -> int:

@@ -7,6 +7,7 @@ Gamma x mu map on the damaged GTM, the analysis of the map, its figures and a su
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 
@@ -180,19 +181,8 @@ def run(args) -> int:
 
         return run_default_job(args, run)
     from hafc_jax.cli.errors import UserError
-    from hafc_jax.io import ResultsFileError, probe_writer
-    from hafc_jax.sweep import (
-        DEFAULT_OUTPUT,
-        Engine,
-        Options,
-        SpecError,
-        budget,
-        default_spec,
-        load_spec,
-        run_sweep,
-    )
-    from hafc_jax.sweep.backend import closed_loop_backend, prepare
-    from hafc_jax.sweep.grid import expand
+    from hafc_jax.io import ResultsFileError
+    from hafc_jax.sweep import SpecError, run_sweep
 
     if args.resume and args.overwrite:
         raise UserError("--resume and --overwrite exclude each other")
@@ -200,45 +190,10 @@ def run(args) -> int:
     sets = parse_sets(args.sets)
     cluster = _cluster_options(args)
     try:
-        if args.spec:
-            spec = _load(args.spec, load_spec)
-            out = Path(args.output or f"out/{spec.name}.h5")
-        else:
-            spec = getattr(args, "spec_obj", None) or default_spec()
-            out = Path(args.output or DEFAULT_OUTPUT)
-        spec = spec.with_overrides(sets)
-        if out.exists() and not (args.resume or args.overwrite):
-            raise UserError(
-                f"{out} exists; pass --resume to continue it or --overwrite to replace it"
-            )
-        # Before the closed loop is loaded or anything built: the output path and the grid's
-        # size against the memory cap (run_sweep checks them again, and the rest).
-        budget.check_writable(out)
-        live = probe_writer(out) if out.exists() else None
-        if live is not None:  # refused at once, not after the build (run_sweep's lock decides)
-            raise UserError(
-                f"{out} is being written by a running sweep ({live.describe()}); nothing was "
-                "changed. Wait for it to finish or stop it first"
-            )
-        cap = budget.memory_cap(args.memory_cap)
-        file_cap = budget.file_cap(out, args.max_file_size)
-        budget.check_grid_size(expand(spec).shape, cap)
-        budget.check_horizon_overrides(spec.overrides)
-        try:
-            config, params, sim, base = closed_loop_backend(spec, args.spec)
-        except (OverflowError, ArithmeticError) as exc:  # e.g. a horizon of inf steps
-            raise UserError(f"config: {' '.join(str(exc).split())}") from None
-        engine = Engine(config=config, base_params=params, simulate_batch=sim,
-                        prepare=prepare(config))  # fmt: skip
-        options = Options(
-            batch_size=batch_size,
-            resume=args.resume,
-            overwrite=args.overwrite,
-            progress=not args.no_progress,
-            extra_attrs={"config_path": str(base)},
-            memory_cap=cap,
-            file_cap=file_cap,
-        )
+        spec, out = _spec_and_output(args, sets)
+        options = _checked_options(args, spec, out, batch_size)
+        engine, base = _engine(args, spec)
+        options = replace(options, extra_attrs={"config_path": str(base)})
         if cluster is None:
             report = run_sweep(spec, out, engine, options)
         else:
@@ -253,6 +208,77 @@ def run(args) -> int:
             file=sys.stderr,
         )
         raise
+    _print_report(out, report)
+    if spec.scenarios is not None:
+        _print_robust(out)
+    return 0
+
+
+def _spec_and_output(args, sets: dict):
+    """The sweep spec (the file's, the object the default job passes, or the default) with
+    ``--set`` applied, and the output path; an existing output needs --resume or --overwrite."""
+    from hafc_jax.cli.errors import UserError
+    from hafc_jax.sweep import DEFAULT_OUTPUT, default_spec, load_spec
+
+    if args.spec:
+        spec = _load(args.spec, load_spec)
+        out = Path(args.output or f"out/{spec.name}.h5")
+    else:
+        spec = getattr(args, "spec_obj", None) or default_spec()
+        out = Path(args.output or DEFAULT_OUTPUT)
+    spec = spec.with_overrides(sets)
+    if out.exists() and not (args.resume or args.overwrite):
+        raise UserError(f"{out} exists; pass --resume to continue it or --overwrite to replace it")
+    return spec, out
+
+
+def _checked_options(args, spec, out: Path, batch_size):
+    """Before the closed loop is loaded or anything built: the output path, a live writer and
+    the grid's size against the memory cap (run_sweep checks them again, and the rest). Returns
+    the sweep's ``Options``."""
+    from hafc_jax.cli.errors import UserError
+    from hafc_jax.io import probe_writer
+    from hafc_jax.sweep import Options, budget
+    from hafc_jax.sweep.grid import expand
+
+    budget.check_writable(out)
+    live = probe_writer(out) if out.exists() else None
+    if live is not None:  # refused at once, not after the build (run_sweep's lock decides)
+        raise UserError(
+            f"{out} is being written by a running sweep ({live.describe()}); nothing was "
+            "changed. Wait for it to finish or stop it first"
+        )
+    cap = budget.memory_cap(args.memory_cap)
+    file_cap = budget.file_cap(out, args.max_file_size)
+    budget.check_grid_size(expand(spec).shape, cap)
+    budget.check_horizon_overrides(spec.overrides)
+    return Options(
+        batch_size=batch_size,
+        resume=args.resume,
+        overwrite=args.overwrite,
+        progress=not args.no_progress,
+        memory_cap=cap,
+        file_cap=file_cap,
+    )
+
+
+def _engine(args, spec):
+    """The closed-loop engine of the spec's config and the config's path (a config that cannot
+    be built is one line)."""
+    from hafc_jax.cli.errors import UserError
+    from hafc_jax.sweep import Engine
+    from hafc_jax.sweep.backend import closed_loop_backend, prepare
+
+    try:
+        config, params, sim, base = closed_loop_backend(spec, args.spec)
+    except (OverflowError, ArithmeticError) as exc:  # e.g. a horizon of inf steps
+        raise UserError(f"config: {' '.join(str(exc).split())}") from None
+    engine = Engine(config=config, base_params=params, simulate_batch=sim, prepare=prepare(config))
+    return engine, base
+
+
+def _print_report(out: Path, report) -> None:
+    """The sweep's one line (and a recovered file's note on stderr)."""
     if report.recovered:
         print(
             f"hafc sweep: {out} was left open by a writer that was killed ({report.recovered}); "
@@ -266,9 +292,6 @@ def run(args) -> int:
         f"{report.n_total} in {report.seconds:.1f} s ({rate_txt}; batch {report.batch_size}, "
         f"first chunk with compile {report.first_chunk_seconds:.1f} s)"
     )
-    if spec.scenarios is not None:
-        _print_robust(out)
-    return 0
 
 
 def _print_robust(out: Path) -> None:

@@ -79,11 +79,8 @@ def verify_lines(verify: dict) -> list[str]:
 
 
 def run(args) -> int:
-    from pathlib import Path
-
     from ..io.tune_store import TuneWriter
-    from ..sweep.budget import BudgetError, check_writable
-    from ..tuning.tuner import check, needs_horizon, objective_map, scenarios_of, tune
+    from ..tuning.tuner import needs_horizon
     from ._grad import load
     from .errors import UserError
 
@@ -94,6 +91,33 @@ def run(args) -> int:
         needs_horizon(spec, final_check=not args.no_check)
     except ConfigError as exc:
         raise UserError(str(exc)) from None
+    out, made_dir = _output(args, spec)
+    with TuneWriter(out, spec, overwrite=args.overwrite) as w:
+        res, scen = _search(w, spec, args, out, made_dir)
+        best = res["best"]
+        w.write_json("best", best)
+        verify = verify_record(res, spec)
+        w.write_json("verify", verify)
+        summary = {"file": str(out), "best": best, "iterations": res["calls"],
+                   "starts": res["starts"]}  # fmt: skip
+        _check_and_map(w, spec, args, res, summary, scen)
+    if args.json:
+        print(json.dumps(summary, indent=2, default=float))
+        return 0
+    print(out)
+    for line in verify_lines(verify):
+        print(line)
+    return _print_answer(spec, best, scen, summary.get("check", {}))
+
+
+def _output(args, spec):
+    """The tune file's path (refused where it exists without --overwrite, or cannot be
+    written) and the folder made for it (None where it was there)."""
+    from pathlib import Path
+
+    from ..sweep.budget import BudgetError, check_writable
+    from .errors import UserError
+
     out = Path(args.output or Path("out") / f"{spec.name}.tune.h5")
     if out.exists() and not args.overwrite:
         raise UserError(f"{out} exists (use --overwrite)")
@@ -107,50 +131,59 @@ def run(args) -> int:
             raise UserError(f"directory {out.parent.parent} does not exist")
         out.parent.mkdir()
         made_dir = out.parent
+    return out, made_dir
 
-    with TuneWriter(out, spec, overwrite=args.overwrite) as w:
-        try:
-            scen = scenarios_of(spec)
-            if scen:
-                for lb in scen.excluded:
-                    print(f"hafc tune: scenario {lb} does not trim: left out", file=sys.stderr)
-                w.write_json("scenarios", list(scen.labels))
-                w.write_json("excluded", list(scen.excluded))
-                w.write_json("reduce", spec.tune.reduce)
-            res = tune(spec, store=w, progress=not args.no_progress)
-            if res.get("verify_note"):
-                print(f"hafc tune: {res['verify_note']}", file=sys.stderr)
-        except ConfigError as exc:  # e.g. verify on a horizon too short for its check
-            w.close()  # refused: nothing is left behind (the file, the folder made for it)
-            out.unlink(missing_ok=True)
-            if made_dir is not None:
-                made_dir.rmdir()
-            raise UserError(str(exc)) from None
-        best = res["best"]
-        w.write_json("best", best)
-        verify = verify_record(res, spec)
-        w.write_json("verify", verify)
-        summary = {"file": str(out), "best": best, "iterations": res["calls"],
-                   "starts": res["starts"]}  # fmt: skip
-        timings = dict(res["timings"])
-        if best is not None and not args.no_check:
-            t_check = time.perf_counter()
-            summary["check"] = check(spec, best["params"], scen=scen)
-            timings["check_s"] = time.perf_counter() - t_check
-            w.write_json("check", summary["check"])
-        if spec.tune.map and len(spec.names) == 2:
-            w.write_map(objective_map(spec, spec.tune.map))
-        timings["process_s"] = process_seconds()  # up to the file's last write
-        first = timings.pop("first_call_end_perf", None)
-        if timings["process_s"] is not None and first is not None:  # since the process started
-            timings["first_call_ends_s"] = timings["process_s"] - (time.perf_counter() - first)
-        w.write_json("timings", timings)
-    if args.json:
-        print(json.dumps(summary, indent=2, default=float))
-        return 0
-    print(out)
-    for line in verify_lines(verify):
-        print(line)
+
+def _search(w, spec, args, out, made_dir):
+    """The scenarios (excluded ones named) and the tuner's search, streamed into ``w``; a
+    config refused on the way leaves nothing behind (the file, the folder made for it)."""
+    from ..closed_loop import ConfigError
+    from ..tuning.tuner import scenarios_of, tune
+    from .errors import UserError
+
+    try:
+        scen = scenarios_of(spec)
+        if scen:
+            for lb in scen.excluded:
+                print(f"hafc tune: scenario {lb} does not trim: left out", file=sys.stderr)
+            w.write_json("scenarios", list(scen.labels))
+            w.write_json("excluded", list(scen.excluded))
+            w.write_json("reduce", spec.tune.reduce)
+        res = tune(spec, store=w, progress=not args.no_progress)
+        if res.get("verify_note"):
+            print(f"hafc tune: {res['verify_note']}", file=sys.stderr)
+    except ConfigError as exc:  # e.g. verify on a horizon too short for its check
+        w.close()
+        out.unlink(missing_ok=True)
+        if made_dir is not None:
+            made_dir.rmdir()
+        raise UserError(str(exc)) from None
+    return res, scen
+
+
+def _check_and_map(w, spec, args, res: dict, summary: dict, scen) -> None:
+    """The answer's check by simulation (into ``summary`` and the file), the objective map of
+    a two-parameter spec, and the call's timings (the file's last write)."""
+    from ..tuning.tuner import check, objective_map
+
+    best = res["best"]
+    timings = dict(res["timings"])
+    if best is not None and not args.no_check:
+        t_check = time.perf_counter()
+        summary["check"] = check(spec, best["params"], scen=scen)
+        timings["check_s"] = time.perf_counter() - t_check
+        w.write_json("check", summary["check"])
+    if spec.tune.map and len(spec.names) == 2:
+        w.write_map(objective_map(spec, spec.tune.map))
+    timings["process_s"] = process_seconds()  # up to the file's last write
+    first = timings.pop("first_call_end_perf", None)
+    if timings["process_s"] is not None and first is not None:  # since the process started
+        timings["first_call_ends_s"] = timings["process_s"] - (time.perf_counter() - first)
+    w.write_json("timings", timings)
+
+
+def _print_answer(spec, best: dict | None, scen, check: dict) -> int:
+    """The answer, its quantities, its check and its scenarios; 1 where nothing is feasible."""
     if best is None:
         print("no feasible iterate")
         return 1
@@ -161,7 +194,7 @@ def run(args) -> int:
         print(f"over {scen.size} scenarios{worst}")
     for q, v in best["quantities"].items():
         print(f"  {q} = {v:.6g}")
-    chk = dict(summary.get("check", {}))
+    chk = dict(check)
     table = chk.pop("scenarios", None)
     for k, v in chk.items():
         print(f"  check {k}: {v}")

@@ -137,23 +137,8 @@ def vector_field(
         ctx.damage_on, plant,
     )  # fmt: skip
 
-    # transport delay and actuators (first_stage is traced: the RK4 stages run as a scan)
-    u_cmd = out.u_cmd
-    if structure.controller == "sampled":  # the command is held over the step
-        u_cmd = jnp.where(first_stage, u_cmd, ctx.u_step)
-    u_step = jnp.where(first_stage, u_cmd, ctx.u_step)
-    u_del = delayed_command(
-        u_cmd, t - ctx.t_step, u_step, ctx.buffer, params.disturbance.delay_s, structure.dt
-    )
-    act = actuator_params(params)
-    lim = params.actuation.position_limit
-    sat = saturated(act, u_del)
-    if structure.actuator == "first_order":
-        d_surf = actuator_rate(act, u_del, z.surfaces)
-        applied = z.surfaces
-    else:
-        applied = jnp.clip(u_del, -lim, lim)
-        d_surf = jnp.zeros(3)
+    u_cmd, applied, d_surf, sat = _actuation(structure, params, out.u_cmd, z.surfaces, t, ctx,
+                                             first_stage)  # fmt: skip
 
     if structure.turbulence == "dryden":  # the gust filters and the air mass they move
         f = c.dryden
@@ -181,16 +166,8 @@ def vector_field(
     )  # fmt: skip
     d_laws = laws.derivatives(structure, params, z.laws, sig_laws)
 
-    # metric filters and quadratures (high-pass of the q error and of the elevator)
-    elev_dev = applied[1] - params.model.surfaces_trim[1]
-    y_q = out.omega_e[1] - z.hp[0]
-    y_e = elev_dev - z.hp[1]
-    d_hp = c.hf_cutoff * jnp.stack([y_q, y_e])
-    w = ctx.in_window
-    d_quad = Quadratures(
-        ise=out.omega_e**2, hf_q=y_q**2, energy_e=elev_dev**2, hf_e=y_e**2,
-        pe_beta=w * jnp.sum(bases.beta_d**2), pe_theta=w * jnp.sum(Theta**2),
-    )  # fmt: skip
+    d_hp, d_quad = _metric_derivatives(params, c, z.hp, out.omega_e, applied, ctx.in_window,
+                                       (bases.beta_d, Theta))  # fmt: skip
 
     dz = LoopState(
         plant=d_plant, surfaces=d_surf, omega_m=out.d_omega_m, integral=d_integral, laws=d_laws,
@@ -201,3 +178,42 @@ def vector_field(
         u_cmd=u_cmd, applied=applied, saturated=sat, ePb=out.ePb, u_d=out.u_d,
     )  # fmt: skip
     return dz, sig
+
+
+def _actuation(structure: Structure, params: Params, u_cmd, surfaces, t, ctx: StepContext,
+               first_stage):  # fmt: skip
+    """The transport delay and the actuators (``first_stage`` is traced: the RK4 stages run as
+    a scan): the command (held over the step by a sampled controller), the surfaces applied,
+    their rates and which are saturated."""
+    if structure.controller == "sampled":  # the command is held over the step
+        u_cmd = jnp.where(first_stage, u_cmd, ctx.u_step)
+    u_step = jnp.where(first_stage, u_cmd, ctx.u_step)
+    u_del = delayed_command(
+        u_cmd, t - ctx.t_step, u_step, ctx.buffer, params.disturbance.delay_s, structure.dt
+    )
+    act = actuator_params(params)
+    lim = params.actuation.position_limit
+    sat = saturated(act, u_del)
+    if structure.actuator == "first_order":
+        d_surf = actuator_rate(act, u_del, surfaces)
+        applied = surfaces
+    else:
+        applied = jnp.clip(u_del, -lim, lim)
+        d_surf = jnp.zeros(3)
+    return u_cmd, applied, d_surf, sat
+
+
+def _metric_derivatives(params: Params, c, hp, omega_e, applied, w, excitation):
+    """The metric filters and quadratures: high-pass of the q error and of the elevator, the
+    ISE, HF and energy integrands, and the PE integrands inside the window (``w``: 1 inside);
+    ``excitation``: (beta_d, Theta)."""
+    beta_d, Theta = excitation
+    elev_dev = applied[1] - params.model.surfaces_trim[1]
+    y_q = omega_e[1] - hp[0]
+    y_e = elev_dev - hp[1]
+    d_hp = c.hf_cutoff * jnp.stack([y_q, y_e])
+    d_quad = Quadratures(
+        ise=omega_e**2, hf_q=y_q**2, energy_e=elev_dev**2, hf_e=y_e**2,
+        pe_beta=w * jnp.sum(beta_d**2), pe_theta=w * jnp.sum(Theta**2),
+    )  # fmt: skip
+    return d_hp, d_quad

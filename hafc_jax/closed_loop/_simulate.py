@@ -113,6 +113,58 @@ def _selected_indices(s: Structure) -> tuple[tuple, tuple]:
     return wd, ph
 
 
+def _step_context(s: Structure, plant, params: Params, keys, window, buf, i, t) -> StepContext:
+    """Step ``i``'s inputs at ``t = i dt``: the pilot's command, the damage, the gyro noise and
+    gust draws of the run's streams (``keys``: the noise's and the gusts'), whether ``t`` lies
+    in the PE window, the delay buffer."""
+    key, gust_key = keys
+    noise = params.disturbance.gyro_noise_std * jax.random.normal(jax.random.fold_in(key, i), (3,))
+    in_window = ((t >= window[0]) & (t < window[1])).astype(jnp.float64)
+    if s.turbulence == "dryden":  # its own stream of the run's seed, one draw a step
+        gust_noise = jax.random.normal(jax.random.fold_in(gust_key, i), (4,)) / jnp.sqrt(s.dt)
+    else:
+        gust_noise = jnp.zeros(0)
+    return StepContext(
+        t_step=t,
+        command=controller.pilot_command(s, params.command, params.gains.ref_a, t),
+        damage_on=damage_level(plant, params, t),
+        noise=noise,
+        buffer=buf,
+        u_step=jnp.zeros(3),
+        in_window=in_window,
+        gust_noise=gust_noise,
+    )
+
+
+def _guarded(s: Structure, plant, params: Params, old, new):
+    """The step's divergence guard: ``new = (z_new, buf_new)`` is kept only while the run is ok
+    and stays finite and within bounds; else the run freezes at ``old = (z, buf, status)`` with
+    the first failure's status. Returns (z, buf, status, was_ok, now_ok)."""
+    z, buf, status = old
+    z_new, buf_new = new
+    meas = plant.sense(params.plant, z_new.plant)
+    finite = _all_finite(z_new) & _all_finite(buf_new)
+    inside = _within_bounds(s, params, z_new, meas.x, meas.omega)
+    code = jnp.where(finite, jnp.where(inside, 0, STATUS_DIVERGED), STATUS_NONFINITE)
+    was_ok = status == 0
+    now_ok = was_ok & (code == 0)
+    z_next = tmap(lambda a, b: jnp.where(now_ok, a, b), z_new, z)
+    buf_next = jnp.where(now_ok, buf_new, buf)
+    status_next = jnp.where(was_ok, code, status).astype(jnp.int32)
+    return z_next, buf_next, status_next, was_ok, now_ok
+
+
+def _history(t, s1: Signals, W, Phi, wd_i, ph_i) -> History:
+    """One sample of the history: the step's signals and the selected weights."""
+    return History(
+        t=t, omega=s1.omega, omega_ref=s1.omega_m, x=s1.x, surfaces=s1.applied,
+        command=s1.command,
+        weights_direct_selected=jnp.stack([W[wd_i[0]], W[wd_i[1]]]),
+        weights_indirect_selected=jnp.stack([Phi[ph_i[0]], Phi[ph_i[1]]]),
+        u_direct=s1.u_d,
+    )  # fmt: skip
+
+
 def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -> Trajectory:
     """The whole simulation of one run (pure; jit/vmap/grad it, or use the cached wrappers).
 
@@ -130,24 +182,7 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
     def step(carry, i):
         z, buf, status, acc = carry
         t = i * dt
-        noise = params.disturbance.gyro_noise_std * jax.random.normal(
-            jax.random.fold_in(key, i), (3,)
-        )
-        in_window = ((t >= w_start) & (t < w_end)).astype(jnp.float64)
-        if s.turbulence == "dryden":  # its own stream of the run's seed, one draw a step
-            gust_noise = jax.random.normal(jax.random.fold_in(gust_key, i), (4,)) / jnp.sqrt(dt)
-        else:
-            gust_noise = jnp.zeros(0)
-        ctx = StepContext(
-            t_step=t,
-            command=controller.pilot_command(s, params.command, params.gains.ref_a, t),
-            damage_on=damage_level(plant, params, t),
-            noise=noise,
-            buffer=buf,
-            u_step=jnp.zeros(3),
-            in_window=in_window,
-            gust_noise=gust_noise,
-        )
+        ctx = _step_context(s, plant, params, (key, gust_key), (w_start, w_end), buf, i, t)
 
         def f(zs, ts, u_step, first):
             dz, sig = vector_field(s, plant, params, c, zs, ts, ctx._replace(u_step=u_step), first)
@@ -163,26 +198,13 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
             z_new = z_new._replace(surfaces=s1.applied)
         buf_new = push(buf, s1.u_cmd)
 
-        meas = plant.sense(params.plant, z_new.plant)
-        finite = _all_finite(z_new) & _all_finite(buf_new)
-        inside = _within_bounds(s, params, z_new, meas.x, meas.omega)
-        code = jnp.where(finite, jnp.where(inside, 0, STATUS_DIVERGED), STATUS_NONFINITE)
-        was_ok = status == 0
-        now_ok = was_ok & (code == 0)
-        z_next = tmap(lambda a, b: jnp.where(now_ok, a, b), z_new, z)
-        buf_next = jnp.where(now_ok, buf_new, buf)
-        status_next = jnp.where(was_ok, code, status).astype(jnp.int32)
+        z_next, buf_next, status_next, was_ok, now_ok = _guarded(
+            s, plant, params, (z, buf, status), (z_new, buf_new)
+        )
         usage = bound_usage(s, params, z, s1.x, s1.omega)
         W, Phi = laws.slot_weights(s, z.laws, "direct"), laws.slot_weights(s, z.laws, "model")
-        acc_next = observe(acc, W, Phi, s1, was_ok, now_ok, in_window, t + dt, usage, dt)
-        out = History(
-            t=t, omega=s1.omega, omega_ref=s1.omega_m, x=s1.x, surfaces=s1.applied,
-            command=s1.command,
-            weights_direct_selected=jnp.stack([W[wd_i[0]], W[wd_i[1]]]),
-            weights_indirect_selected=jnp.stack([Phi[ph_i[0]], Phi[ph_i[1]]]),
-            u_direct=s1.u_d,
-        )  # fmt: skip
-        return (z_next, buf_next, status_next, acc_next), out
+        acc_next = observe(acc, W, Phi, s1, was_ok, now_ok, ctx.in_window, t + dt, usage, dt)
+        return (z_next, buf_next, status_next, acc_next), _history(t, s1, W, Phi, wd_i, ph_i)
 
     if s.checkpoint:
         step = jax.checkpoint(step)

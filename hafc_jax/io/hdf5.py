@@ -179,84 +179,20 @@ def _scale(f: h5py.File, name: str, data, **kw) -> h5py.Dataset:
 
 
 def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size: int) -> None:
-    str_dt = h5py.string_dtype()
     with h5py.File(path, "w", libver="latest") as f:
-        comb = _scale(f, "combination", np.arange(layout.n, dtype=np.int64))
-        comb.attrs["long_name"] = "combination number: C-order ravel of the grid (grid_shape)"
-        for dim, axes, size in layout.grid_dims:
-            if len(axes) == 1:
-                sc = _scale(f, dim, layout.grid_values[axes[0]])
-            else:
-                sc = _scale(f, dim, np.arange(size, dtype=np.int64))
-                for a in axes:
-                    ds = f.create_dataset(a, data=layout.grid_values[a])
-                    ds.dims[0].attach_scale(sc)
-        scales = {"combination": comb}
-        for d, size in layout.component_dims.items():
-            labels = _LABELLED_DIMS.get(d)
-            if labels is not None and len(labels) == size:
-                scales[d] = _scale(f, d, np.array(labels, dtype=object), dtype=str_dt)
-            else:
-                scales[d] = _scale(f, d, np.arange(size, dtype=np.int64))
-        if layout.n_time is not None:
-            t = _scale(f, "time", np.full(layout.n_time, np.nan))
-            t.attrs["units"] = "s"
-            scales["time"] = t
-        for dim, _, _ in layout.grid_dims:
-            ds = f.create_dataset(
-                INDEX_PREFIX + dim,
-                shape=(layout.n,),
-                dtype="int32",
-                fillvalue=-1,
-                chunks=(min(layout.n, _MAX_CHUNK_ROWS),),
-            )
-            ds.dims[0].attach_scale(comb)
-            if layout.preallocate:
-                _preallocate(ds, -1)
-
-        def create(fl: FieldLayout, compress: bool):
-            row = int(np.prod(fl.shape, dtype=np.int64)) * np.dtype(fl.dtype).itemsize
-            rows = max(
-                1,
-                min(
-                    layout.n,
-                    _MAX_CHUNK_ROWS,
-                    batch_size if row > 64 else layout.n,
-                    _CHUNK_BYTES // max(row, 1),
-                ),
-            )
-            kw = {"compression": "gzip", "compression_opts": 1, "shuffle": True} if compress else {}
-            ds = f.create_dataset(
-                fl.name,
-                shape=(layout.n, *fl.shape),
-                dtype=fl.dtype,
-                chunks=(rows, *fl.shape),
-                fillvalue=_fill(fl.dtype),
-                **kw,
-            )
-            for i, d in enumerate(("combination",) + fl.dims):
-                ds.dims[i].attach_scale(scales[d])
-            base = fl.name.removeprefix(HISTORY_PREFIX)
-            if base in _UNITS and fl.name.startswith(HISTORY_PREFIX):
-                ds.attrs["units"] = _UNITS[base]
-            _label(ds, fl.name)
-            _gradient_attrs(ds, fl.name, attrs)
-            if layout.preallocate:
-                _preallocate(ds, _fill(fl.dtype))
-            return ds
-
+        scales = _create_scales(f, layout)
         for fl in layout.params:
-            create(fl, compress=False)
+            _create_field(f, layout, fl, scales, attrs, batch_size, compress=False)
         for fl in layout.metrics:
-            create(fl, compress=False)
+            _create_field(f, layout, fl, scales, attrs, batch_size, compress=False)
         for fl in layout.history:
-            create(fl, compress=not layout.preallocate)
+            _create_field(f, layout, fl, scales, attrs, batch_size, compress=not layout.preallocate)
         done = f.create_dataset(
             "done", shape=(layout.n,), dtype="uint8", fillvalue=0, chunks=(min(layout.n, 65536),)
         )
         if layout.preallocate:
             _preallocate(done, 0)
-        done.dims[0].attach_scale(comb)
+        done.dims[0].attach_scale(scales["combination"])
         done.attrs["long_name"] = "1 where the combination's outputs are written (crash-safe)"
 
         f.attrs["schema"] = SCHEMA
@@ -269,6 +205,80 @@ def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size:
         f.attrs["history_names"] = [fl.name for fl in layout.history] or [""]
         for k, v in attrs.items():
             f.attrs[k] = v
+
+
+def _create_scales(f: h5py.File, layout: Layout) -> dict:
+    """The dimension scales (combination, the grid's dims with their axes, the components'
+    dims, time) and the grid-index datasets; returns the scales by dim name."""
+    comb = _scale(f, "combination", np.arange(layout.n, dtype=np.int64))
+    comb.attrs["long_name"] = "combination number: C-order ravel of the grid (grid_shape)"
+    for dim, axes, size in layout.grid_dims:
+        if len(axes) == 1:
+            sc = _scale(f, dim, layout.grid_values[axes[0]])
+        else:
+            sc = _scale(f, dim, np.arange(size, dtype=np.int64))
+            for a in axes:
+                ds = f.create_dataset(a, data=layout.grid_values[a])
+                ds.dims[0].attach_scale(sc)
+    scales = {"combination": comb}
+    for d, size in layout.component_dims.items():
+        labels = _LABELLED_DIMS.get(d)
+        if labels is not None and len(labels) == size:
+            labels = np.array(labels, dtype=object)
+            scales[d] = _scale(f, d, labels, dtype=h5py.string_dtype())
+        else:
+            scales[d] = _scale(f, d, np.arange(size, dtype=np.int64))
+    if layout.n_time is not None:
+        t = _scale(f, "time", np.full(layout.n_time, np.nan))
+        t.attrs["units"] = "s"
+        scales["time"] = t
+    for dim, _, _ in layout.grid_dims:
+        ds = f.create_dataset(
+            INDEX_PREFIX + dim,
+            shape=(layout.n,),
+            dtype="int32",
+            fillvalue=-1,
+            chunks=(min(layout.n, _MAX_CHUNK_ROWS),),
+        )
+        ds.dims[0].attach_scale(comb)
+        if layout.preallocate:
+            _preallocate(ds, -1)
+    return scales
+
+
+def _create_field(f, layout: Layout, fl: FieldLayout, scales: dict, attrs, batch_size: int,
+                  compress: bool):  # fmt: skip
+    """One field's dataset: chunks of about ``_CHUNK_BYTES`` (a batch of rows for wide rows),
+    its scales, units, labels and gradient attributes."""
+    row = int(np.prod(fl.shape, dtype=np.int64)) * np.dtype(fl.dtype).itemsize
+    rows = max(
+        1,
+        min(
+            layout.n,
+            _MAX_CHUNK_ROWS,
+            batch_size if row > 64 else layout.n,
+            _CHUNK_BYTES // max(row, 1),
+        ),
+    )
+    kw = {"compression": "gzip", "compression_opts": 1, "shuffle": True} if compress else {}
+    ds = f.create_dataset(
+        fl.name,
+        shape=(layout.n, *fl.shape),
+        dtype=fl.dtype,
+        chunks=(rows, *fl.shape),
+        fillvalue=_fill(fl.dtype),
+        **kw,
+    )
+    for i, d in enumerate(("combination",) + fl.dims):
+        ds.dims[i].attach_scale(scales[d])
+    base = fl.name.removeprefix(HISTORY_PREFIX)
+    if base in _UNITS and fl.name.startswith(HISTORY_PREFIX):
+        ds.attrs["units"] = _UNITS[base]
+    _label(ds, fl.name)
+    _gradient_attrs(ds, fl.name, attrs)
+    if layout.preallocate:
+        _preallocate(ds, _fill(fl.dtype))
+    return ds
 
 
 # [output] gradients (hafc_jax/sweep/gradients.py): the objective and dJ/dln(p) datasets

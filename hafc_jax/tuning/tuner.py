@@ -223,153 +223,194 @@ def scan_starts(spec: TuneSpec, scen=None) -> tuple[np.ndarray, dict]:
     return xs[idx], scan
 
 
+class _Search:
+    """One tune call's evaluations and their record: the cached gradient function and its fixed
+    arguments, the limits in use (``verify`` moves them), the iterates, the progress bar and the
+    stopping rule. ``evaluate`` and ``record`` are what the optimisers (``_sqp``, ``_optax``)
+    call."""
+
+    def __init__(self, spec: TuneSpec, cfg, scen, n_starts: int, store=None, progress=True):
+        from tqdm import tqdm
+
+        t = spec.tune
+        self.spec, self.scen, self.store = spec, scen, store
+        self.n_s = scen.size if scen else 1
+        self.qs = spec.quantities()
+        traced = closed_loop.traced_quantities(self.qs)  # the aircraft loop's margin: couplings
+        self.fn = gradient_function(
+            structure_of(cfg), spec.names, spec.coords, traced, spec.objective(), t.mode, True
+        )
+        over = scen.overrides(n_starts) if scen else None
+        self.args = _run_batch(spec, cfg, n_starts * self.n_s, over)
+        self.aircraft = closed_loop.AircraftMargin(cfg, self.args[0]) if traced != self.qs else None
+        self.n_con = len(t.constraints) * self.n_s  # with scenarios: each at each scenario
+        self.limits = dict(t.constraints)  # verify: the delay-margin limits in use
+        self.rows: list[dict] = []
+        self.per_scenario: dict = {}  # the last evaluation's per-scenario values, for the history
+        self.timings: dict = {"scan_s": 0.0, "calls_s": [], "verify_s": []}
+        self.best_so_far, self.since = np.inf, 0
+        self.t0 = time.perf_counter()
+        self.bar = tqdm(total=t.steps + 1, desc=f"tune {spec.name}", unit="it",
+                        disable=not progress)  # fmt: skip
+
+    def evaluate(self, x):
+        """The objective, its gradient, the normalised constraints and theirs at the starts
+        ``x`` (coordinates), over the scenarios where there are."""
+        spec, scen = self.spec, self.scen
+        batch = np.repeat(x, self.n_s, axis=0) if scen else x  # starts x scenarios, point-major
+        t_call = time.perf_counter()
+        vals, jac, metrics = self.fn(device_array(batch), *self.args)
+        vals, jac = np.asarray(vals), np.asarray(jac)
+        self.timings["calls_s"].append(time.perf_counter() - t_call)
+        self.timings.setdefault("first_call_end_perf", time.perf_counter())  # CLI: since start
+        if self.aircraft is not None:  # its margin on the host, its gradient by the chain rule
+            vals, jac = self.aircraft.assemble(self.qs, vals, jac)
+        status = np.asarray(metrics.status)
+        if scen:
+            vals, dJ, status, vs, ss, js = reduce_scenarios(spec, scen, vals, jac, status)
+            self.per_scenario.update(scenario_quantities=vs, scenario_status=ss)
+        else:
+            vs, js, dJ = vals, jac, jac[:, 0, :]
+        J = vals[:, 0]
+        if spec.tune.log_objective:
+            f = np.log(np.maximum(J, 1e-300))
+            df = dJ / np.maximum(J, 1e-300)[:, None]
+        else:
+            f, df = J, dJ
+        g, idx = normalised_constraints(spec, vs, self.limits)
+        dg = (np.stack([js[..., i, :] * sc for i, sc in idx], -2) if idx
+              else np.zeros((*g.shape, x.shape[1])))  # fmt: skip
+        if scen:
+            g, dg = robust.constraint_columns(g, dg)
+        return vals, status, f, df, g, dg
+
+    def record(self, it, x, vals, status, g, lagr, grad, lam) -> bool:
+        """Keep iterate ``it`` (streamed to the store); True when the search should stop."""
+        t = self.spec.tune
+        feasible = (status == 0) & np.all(g <= 0, axis=-1)
+        J = vals[:, 0]
+        row = dict(
+            iteration=it, x=x.copy(), params=params_of(x, self.spec.coords),
+            objective=J, quantities=vals, violation=g, lagrangian=lagr,
+            grad_norm=np.linalg.norm(grad, axis=-1), status=status, feasible=feasible,
+            multipliers=lam.copy(), seconds=time.perf_counter() - self.t0, **self.per_scenario,
+        )  # fmt: skip
+        self.rows.append(row)
+        if self.store is not None:
+            self.store.append(row)
+        self.bar.update(1)
+        best_j = np.min(np.where(feasible, J, np.inf))
+        best = _best_yet(self.spec, self.rows, self.limits)
+        self.bar.set_postfix(best=f"{best:.4g}", feasible=int(feasible.sum()))
+        if best_j < self.best_so_far * (1.0 - t.tol):
+            self.best_so_far, self.since = best_j, 0
+        elif np.isfinite(self.best_so_far):  # counted once there is a feasible point
+            self.since += 1
+        return it == t.steps or bool(t.patience and self.since >= t.patience)
+
+    def history(self) -> dict:
+        return {k: np.stack([r[k] for r in self.rows]) for k in self.rows[0]}
+
+    def descend(self, x, lo, hi, its, st=None):
+        """The spec's optimiser from ``x`` (``st``: the SQP state to go on from)."""
+        t = self.spec.tune
+        if t.method == "sqp":
+            return _sqp(t, self.evaluate, self.record, x, lo, hi - lo, its, st, n_con=self.n_con)
+        return _optax(self.spec, self.evaluate, self.record, x, lo, hi, hi - lo, its,
+                      self.n_con), None  # fmt: skip
+
+    def tighten(self, new: float, st) -> None:
+        """Move the delay-margin limits so that the pitch one is ``new`` (the roll and yaw ones
+        by the same ratio), rescaling the SQP state's columns; the stopping rule restarts."""
+        key = "min_delay_margin_s"
+        ratio = self.limits[key] / new
+        self.best_so_far, self.since = np.inf, 0
+        for k in DELAY_LIMITS:  # the roll and yaw delay margins move with the pitch one
+            if k not in self.limits:
+                continue
+            j = list(self.limits).index(k)
+            self.limits[k] = self.limits[k] / ratio
+            if st is not None:
+                for col in range(j * self.n_s, (j + 1) * self.n_s):  # at every scenario
+                    st.rescale(col, ratio, self.spec.tune.trust_radius)
+        self.limits[key] = new  # exactly (not through the ratio)
+
+
+def _verify(search: _Search, x, lo, hi, its, st, n_verify: int) -> list[dict]:
+    """``verify``'s rounds: check the best feasible point by simulation at the delay limit;
+    where it fails raise the limit (where it passes after a failure, refine the bracket) and
+    search on. Returns the rounds."""
+    spec, scen, t = search.spec, search.scen, search.spec.tune
+    key = "min_delay_margin_s"
+    rounds: list[dict] = []
+    while n_verify and key in search.limits:
+        best = best_feasible(spec, search.history(), search.limits)
+        if best is None:
+            break
+        t_check = time.perf_counter()
+        ok = stable_up_to_delays(spec, best["params"], t.constraints[key], scen)
+        search.timings["verify_s"].append(time.perf_counter() - t_check)
+        stable = bool(ok.all())
+        rounds.append({"limit": search.limits[key], "params": best["params"], "stable": stable,
+                       "iteration": len(search.rows), "best": best, "limits": dict(search.limits),
+                       "unstable": [scen.labels[k] for k in np.flatnonzero(~ok)] if scen
+                       else []})  # fmt: skip
+        if len(rounds) >= n_verify or len(search.rows) >= t.steps + 1:
+            break  # out of checks / steps: reported as it is
+        new = next_limit([(r["limit"], r["stable"]) for r in rounds], t.verify_step)
+        if new is None:
+            break  # verified, and the bracket (if any) is as fine as verify_step / 2
+        # the prediction was optimistic (raise the limit) or a bracket is refined (lower it)
+        search.tighten(new, st)
+        x, st = search.descend(x, lo, hi, its, st)
+    return rounds
+
+
+def _answer(search: _Search, rounds: list[dict]) -> dict | None:
+    """The best feasible iterate under the limits in use; after a failed refining check, the
+    last verified one at its limits (which it puts back in ``search.limits``)."""
+    spec, scen = search.spec, search.scen
+    hist = search.history()
+    passed = [r for r in rounds if r["stable"]]
+    if rounds and not rounds[-1]["stable"] and passed:
+        search.limits.update(passed[-1]["limits"])
+        best = dict(passed[-1]["best"])
+    else:
+        best = best_feasible(spec, hist, search.limits)
+    if best is not None and rounds:
+        best["verified_stable_at_min_delay"] = any(r["params"] == best["params"] for r in passed)
+    if best is not None and scen:
+        best["scenarios"] = scenario_table(spec, scen, hist, best)
+    return best
+
+
 def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]:
     """Run the tuner; ``store``: a ``io.tune_store.TuneWriter`` (iterates streamed to it)."""
-    from tqdm import tqdm
-
     check_precision()  # the gradient function does not check: float64 unless asked
     cfg = config_of(spec)
     t = spec.tune
     scen = scenarios_of(spec, cfg)
-    n_s = scen.size if scen else 1
     scan = None
     t_scan = time.perf_counter()
     if t.scan:
         x, scan = scan_starts(spec, scen)
     else:
         x = start_points(spec)
-    timings = {"scan_s": time.perf_counter() - t_scan, "calls_s": [], "verify_s": []}
-    n_starts, n_par = x.shape
+    scan_s = time.perf_counter() - t_scan
     lo, hi = bounds_in_coords(spec)
-    s = structure_of(cfg)
-    qs = spec.quantities()
-    traced = closed_loop.traced_quantities(qs)  # the aircraft loop's margin: its couplings
-    fn = gradient_function(s, spec.names, spec.coords, traced, spec.objective(), t.mode, True)
-    over = scen.overrides(n_starts) if scen else None
-    run, tables, vectors, cn = _run_batch(spec, cfg, n_starts * n_s, over)
-    aircraft = closed_loop.AircraftMargin(cfg, run) if traced != qs else None
-    width = hi - lo  # the optimisers work on u = (x - lo) / width in [0, 1]^n
-    n_con = len(t.constraints) * n_s  # with scenarios: each constraint at each scenario
-    rows = []
-    best_so_far, since = np.inf, 0
-    limits = dict(t.constraints)  # verify: the delay-margin limit in use, tightened on failure
-    t0 = time.perf_counter()
-    bar = tqdm(total=t.steps + 1, desc=f"tune {spec.name}", unit="it", disable=not progress)
+    search = _Search(spec, cfg, scen, x.shape[0], store, progress)
+    search.timings["scan_s"] = scan_s  # the scan's runs come before the search's set-up
     its = iter(range(t.steps + 1))  # shared by the rounds of ``verify``
-
-    per_scenario = {}  # the last evaluation's per-scenario values, for the history
-
-    def evaluate(x):
-        batch = np.repeat(x, n_s, axis=0) if scen else x  # starts x scenarios, point-major
-        t_call = time.perf_counter()
-        vals, jac, metrics = fn(device_array(batch), run, tables, vectors, cn)
-        vals, jac = np.asarray(vals), np.asarray(jac)
-        timings["calls_s"].append(time.perf_counter() - t_call)
-        timings.setdefault("first_call_end_perf", time.perf_counter())  # the CLI's "since start"
-        if aircraft is not None:  # its margin on the host, its gradient by the chain rule
-            vals, jac = aircraft.assemble(qs, vals, jac)
-        status = np.asarray(metrics.status)
-        if scen:
-            vals, dJ, status, vs, ss, js = reduce_scenarios(spec, scen, vals, jac, status)
-            per_scenario.update(scenario_quantities=vs, scenario_status=ss)
-        else:
-            vs, js, dJ = vals, jac, jac[:, 0, :]
-        J = vals[:, 0]
-        if t.log_objective:
-            f = np.log(np.maximum(J, 1e-300))
-            df = dJ / np.maximum(J, 1e-300)[:, None]
-        else:
-            f, df = J, dJ
-        g, idx = normalised_constraints(spec, vs, limits)
-        dg = (np.stack([js[..., i, :] * sc for i, sc in idx], -2) if idx
-              else np.zeros((*g.shape, n_par)))  # fmt: skip
-        if scen:
-            g, dg = robust.constraint_columns(g, dg)
-        return vals, status, f, df, g, dg
-
-    def record(it, x, vals, status, g, lagr, grad, lam):
-        nonlocal best_so_far, since
-        ok = status == 0
-        feasible = ok & np.all(g <= 0, axis=-1)
-        J = vals[:, 0]
-        row = dict(
-            iteration=it, x=x.copy(), params=params_of(x, spec.coords),
-            objective=J, quantities=vals, violation=g, lagrangian=lagr,
-            grad_norm=np.linalg.norm(grad, axis=-1), status=status, feasible=feasible,
-            multipliers=lam.copy(), seconds=time.perf_counter() - t0, **per_scenario,
-        )  # fmt: skip
-        rows.append(row)
-        if store is not None:
-            store.append(row)
-        bar.update(1)
-        best_j = np.min(np.where(feasible, J, np.inf))
-        bar.set_postfix(best=f"{_best_yet(spec, rows, limits):.4g}", feasible=int(feasible.sum()))
-        if best_j < best_so_far * (1.0 - t.tol):
-            best_so_far, since = best_j, 0
-        elif np.isfinite(best_so_far):  # counted once there is a feasible point
-            since += 1
-        return it == t.steps or bool(t.patience and since >= t.patience)
-
-    verify_runs, rounds = 0, []
     n_verify, verify_note = verify_rounds(spec, cfg)
-    st = None
-    if t.method == "sqp":
-        x, st = _sqp(t, evaluate, record, x, lo, width, its, n_con=n_con)
-    else:
-        x = _optax(spec, evaluate, record, x, lo, hi, width, its, n_con)
-    key = "min_delay_margin_s"
-    while n_verify and key in limits:
-        hist = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
-        best = best_feasible(spec, hist, limits)
-        if best is None:
-            break
-        t_check = time.perf_counter()
-        ok = stable_up_to_delays(spec, best["params"], t.constraints[key], scen)
-        timings["verify_s"].append(time.perf_counter() - t_check)
-        stable = bool(ok.all())
-        verify_runs += 1
-        rounds.append({"limit": limits[key], "params": best["params"], "stable": stable,
-                       "iteration": len(rows), "best": best, "limits": dict(limits),
-                       "unstable": [scen.labels[k] for k in np.flatnonzero(~ok)] if scen
-                       else []})  # fmt: skip
-        if len(rounds) >= n_verify or len(rows) >= t.steps + 1:
-            break  # out of checks / steps: reported as it is
-        new = next_limit([(r["limit"], r["stable"]) for r in rounds], t.verify_step)
-        if new is None:
-            break  # verified, and the bracket (if any) is as fine as verify_step / 2
-        # the prediction was optimistic (raise the limit) or a bracket is refined (lower it)
-        ratio = limits[key] / new
-        best_so_far, since = np.inf, 0
-        for k in DELAY_LIMITS:  # the roll and yaw delay margins move with the pitch one
-            if k not in limits:
-                continue
-            j = list(limits).index(k)
-            limits[k] = limits[k] / ratio
-            if t.method == "sqp":
-                for col in range(j * n_s, (j + 1) * n_s):  # the constraint at every scenario
-                    st.rescale(col, ratio, t.trust_radius)
-        limits[key] = new  # exactly (not through the ratio)
-        if t.method == "sqp":
-            x, st = _sqp(t, evaluate, record, x, lo, width, its, st, n_con=n_con)
-        else:
-            x = _optax(spec, evaluate, record, x, lo, hi, width, its, n_con)
-    hist = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
-    passed = [r for r in rounds if r["stable"]]
-    if rounds and not rounds[-1]["stable"] and passed:
-        # the last (refining) check failed: the answer is the last verified one, at its limit
-        limits.update(passed[-1]["limits"])
-        best = dict(passed[-1]["best"])
-    else:
-        best = best_feasible(spec, hist, limits)
-    bar.set_postfix(_final_postfix(best, limits, dict(t.constraints)))  # what the result says
-    bar.close()
-    if best is not None and rounds:
-        best["verified_stable_at_min_delay"] = any(r["params"] == best["params"] for r in passed)
-    if best is not None and scen:
-        best["scenarios"] = scenario_table(spec, scen, hist, best)
-    return {"history": hist, "best": best, "calls": len(rows), "starts": n_starts,
-            "scan": scan, "limits": limits, "verify_runs": verify_runs,
-            "verify_rounds": rounds, "verify_note": verify_note, "timings": timings,
+    x, st = search.descend(x, lo, hi, its)
+    rounds = _verify(search, x, lo, hi, its, st, n_verify)
+    best = _answer(search, rounds)
+    limits = search.limits
+    search.bar.set_postfix(_final_postfix(best, limits, dict(t.constraints)))  # its answer
+    search.bar.close()
+    return {"history": search.history(), "best": best, "calls": len(search.rows),
+            "starts": x.shape[0], "scan": scan, "limits": limits, "verify_runs": len(rounds),
+            "verify_rounds": rounds, "verify_note": verify_note, "timings": search.timings,
             "scenarios": list(scen.labels) if scen else [],
             "excluded": list(scen.excluded) if scen else []}  # fmt: skip
 
@@ -735,6 +776,18 @@ def check(
     out = {k: float(np.asarray(v).ravel()[0]) for k, v in res.items()
            if k not in ("violation", "feasible", "runs", "seconds")}  # fmt: skip
     out["feasible_by_analysis"] = bool(res["feasible"][0])
+    table = _analysis_table(spec, per, labels)
+    if d is not None:
+        limit = (dm_min, cfg.delay_max_s)
+        out.update(_delay_verdicts(d, limit, table, scan, labels if scen else None))
+    if scen:
+        out["scenarios"] = table
+    return out
+
+
+def _analysis_table(spec: TuneSpec, per: dict | None, labels) -> list[dict]:
+    """The check's table, a row per scenario: the analysis' quantities, status and
+    feasibility at each (``per``: ``grid_values``' per-scenario values; None without)."""
     table = [{"scenario": lb} for lb in labels]
     if per is not None:
         gc, _ = normalised_constraints(spec, np.stack([per[q][0] for q in spec.quantities()], -1))
@@ -744,36 +797,41 @@ def check(
                 status=int(per["status"][0, k]),
                 feasible_by_analysis=bool(per["status"][0, k] == 0 and np.all(gc[k] <= 0)),
             )
-    if d is not None:
-        lo, hi = d["bisected_lo"], d["bisected_hi"]
-        f_lo, f_hi = d["first_unstable_lo"], d["first_unstable_hi"]
-        stable = ~d["diverges_at_limit"]
-        below = np.isfinite(f_hi) & (f_hi <= dm_min * (1 + 1e-12))  # a delay <= limit diverges
-        # the bisection against the run at the limit, and against the scan: a stable delay
-        # found beyond the first unstable scanned one (the margin is not monotone there)
-        disagree = ((lo >= dm_min) & ~stable) | ((hi <= dm_min) & stable) | (lo > f_hi)
-        for k, row in enumerate(table):
-            row.update(
-                bisected_lo_s=float(lo[k]),
-                bisected_hi_s=float(hi[k]),
-                first_unstable_lo_s=float(f_lo[k]),
-                first_unstable_hi_s=float(f_hi[k]),
-                stable_at_min_delay=bool(stable[k]),
-                stable_up_to_min_delay=bool(stable[k] & ~below[k]),
-                check_disagrees=bool(disagree[k]),
-            )
-        out.update(
-            bisected_lo_s=float(lo.min()), bisected_hi_s=float(hi.min()),
-            first_unstable_lo_s=float(f_lo.min()), first_unstable_hi_s=float(f_hi.min()),
-            scanned_delays_s=[float(scan[0]), float(scan[-1]), int(scan.size)],
-            stable_at_min_delay=bool(stable.all()),
-            stable_up_to_min_delay=bool(np.all(stable & ~below)),
-            check_disagrees=bool(disagree.any()),
-            min_delay_margin_s=dm_min, delay_max_s=cfg.delay_max_s,
-        )  # fmt: skip
-        if scen:
-            bad = np.flatnonzero(~stable | below)
-            out["binding"] = [labels[k] for k in (bad if len(bad) else [int(np.argmin(f_hi))])]
-    if scen:
-        out["scenarios"] = table
+    return table
+
+
+def _delay_verdicts(d: dict, limit: tuple, table: list[dict], scan, labels) -> dict:
+    """The delay checks' verdicts (``divergence.delay_checks``' ``d``; ``limit``: the
+    constraint's delay and the runs' longest): each scenario's written into its row of
+    ``table``, the worst returned; ``labels`` (with scenarios) name the binding ones."""
+    dm_min, delay_max_s = limit
+    lo, hi = d["bisected_lo"], d["bisected_hi"]
+    f_lo, f_hi = d["first_unstable_lo"], d["first_unstable_hi"]
+    stable = ~d["diverges_at_limit"]
+    below = np.isfinite(f_hi) & (f_hi <= dm_min * (1 + 1e-12))  # a delay <= limit diverges
+    # the bisection against the run at the limit, and against the scan: a stable delay
+    # found beyond the first unstable scanned one (the margin is not monotone there)
+    disagree = ((lo >= dm_min) & ~stable) | ((hi <= dm_min) & stable) | (lo > f_hi)
+    for k, row in enumerate(table):
+        row.update(
+            bisected_lo_s=float(lo[k]),
+            bisected_hi_s=float(hi[k]),
+            first_unstable_lo_s=float(f_lo[k]),
+            first_unstable_hi_s=float(f_hi[k]),
+            stable_at_min_delay=bool(stable[k]),
+            stable_up_to_min_delay=bool(stable[k] & ~below[k]),
+            check_disagrees=bool(disagree[k]),
+        )
+    out = dict(
+        bisected_lo_s=float(lo.min()), bisected_hi_s=float(hi.min()),
+        first_unstable_lo_s=float(f_lo.min()), first_unstable_hi_s=float(f_hi.min()),
+        scanned_delays_s=[float(scan[0]), float(scan[-1]), int(scan.size)],
+        stable_at_min_delay=bool(stable.all()),
+        stable_up_to_min_delay=bool(np.all(stable & ~below)),
+        check_disagrees=bool(disagree.any()),
+        min_delay_margin_s=dm_min, delay_max_s=delay_max_s,
+    )  # fmt: skip
+    if labels is not None:
+        bad = np.flatnonzero(~stable | below)
+        out["binding"] = [labels[k] for k in (bad if len(bad) else [int(np.argmin(f_hi))])]
     return out
