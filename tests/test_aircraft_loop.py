@@ -57,10 +57,8 @@ def _parts(case, kp, ki, g, c, tau, delay=0.0):
     cfg, rp, cn = _numbers(case)
     p = resolve(cfg, rp)
     floor = float(p.gains.inversion_floor) * float(np.linalg.norm(np.asarray(p.model.Bs)))
-    return al.loop_parts(
-        cn.A_damaged, cn.B_damaged, p.model.A1s, p.model.A2s, p.model.Bs, floor, kp, ki, g,
-        c, tau_s=tau, delay_s=delay,
-    )  # fmt: skip
+    ctrl = al.controller_part(p.model.A1s, p.model.A2s, p.model.Bs, floor, kp, ki, g, c)
+    return al.loop_parts(cn.A_damaged, cn.B_damaged, ctrl, tau_s=tau, delay_s=delay)
 
 
 def test_pb_closed_form_matches_the_lyapunov_solve():

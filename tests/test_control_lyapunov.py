@@ -7,6 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from hafc_jax import control
+from hafc_jax.plant import Measurement
 
 GAINS = [((3.0, 3.0, 3.0), (3.0, 3.0, 3.0)), ((2.0, 4.0, 1.5), (1.0, 5.0, 0.7))]
 
@@ -52,7 +53,10 @@ def _basis_args(rng):
 
 def test_sigma_pi_basis_has_46_terms_and_is_order_one_at_trim():
     s, kw = _basis_args(np.random.default_rng(0))
-    beta = np.asarray(control.sigma_pi_basis(s, **kw))
+    k = {n: kw[n] for n in ("alpha", "beta", "rho", "uvw", "theta", "phi", "throttle")}
+    zero = jnp.zeros(3)
+    meas = Measurement(omega=kw["omega"], x=zero, V=kw["speed"], omega_dot=zero, **k)
+    beta = np.asarray(control.sigma_pi_basis(s, meas, kw["omega"], kw["surfaces"]))
     assert beta.shape == (46,) == (control.N_SIGMA_PI,)
     assert abs(beta[0] - 0.0023 * 152.0**2 / (0.0023 * 150.0**2)) < 1e-12  # qn
     assert np.max(np.abs(beta)) < 1.1

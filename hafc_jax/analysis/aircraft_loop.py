@@ -132,10 +132,12 @@ def _diag(v):
     return out
 
 
-def loop_parts(A, B, A1s, A2s, Bs, floor, kp, ki, g, c, tau_s=0.0, delay_s=0.0) -> LoopParts:
-    """Both parts of the linearised loop (module docstring), batched over the leading axes."""
+def loop_parts(A, B, controller, tau_s=0.0, delay_s=0.0) -> LoopParts:
+    """Both parts of the linearised loop (module docstring), batched over the leading axes:
+    the plant's from ``A, B`` and the actuator lag ``tau_s``, the controller's ``(Ac, Bc, Cc,
+    Dc)`` as ``controller_part`` gives them."""
     Ap, Bp, Cp = plant_part(A, B, tau_s)
-    Ac, Bc, Cc, Dc = controller_part(A1s, A2s, Bs, floor, kp, ki, g, c)
+    Ac, Bc, Cc, Dc = controller
     batch = np.broadcast_shapes(Ap.shape[:-2], Ac.shape[:-2], np.shape(delay_s))
 
     def grow(x, core):

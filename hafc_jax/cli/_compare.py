@@ -171,7 +171,7 @@ def format_table(rows, counts, name_a: str, name_b: str, coords=None) -> str:
 
 
 def difference_figure(ra, rb, *, metric, x="", y="", select_text=(), relative=False):
-    from hafc_jax.plotting import heatmap, metric_curves
+    from hafc_jax.plotting import HeatmapData, heatmap, metric_curves
     from hafc_jax.plotting.sweep_figures import (
         FigureError,
         _metric_values,
@@ -201,8 +201,8 @@ def difference_figure(ra, rb, *, metric, x="", y="", select_text=(), relative=Fa
         xu, yu, grid, _ = heatmap_grid(ra, combos, diff, drawn[0], drawn[1])
         if not np.isfinite(grid).any():
             raise FigureError(f"the difference of {metric} is nowhere finite")
-        return heatmap(xu, yu, grid, x_axis=drawn[0], y_axis=drawn[1], zlabel=what, title=title,
-                       diverging=True)  # fmt: skip
+        data = HeatmapData(xu, yu, grid, drawn[0], drawn[1])
+        return heatmap(data, zlabel=what, title=title, diverging=True)
     others = [a for a in varying if a != drawn[0]]
     if others:
         raise FigureError(

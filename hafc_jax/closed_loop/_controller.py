@@ -92,14 +92,14 @@ def output(
     meas: Measurement,
     omega: Array,
     command: Array,
-    omega_m: Array,
-    integral: Array,
-    law_states: tuple,
-    surfaces: Array,
+    z: Any,
     damage_on: Array,
     plant,
 ) -> Output:
-    """Reference model and error -> PI -> bases -> revised model -> inversion (3)."""
+    """Reference model and error -> PI -> bases -> revised model -> inversion (3), from the
+    loop state ``z``'s reference model, integrator, law states and surfaces (``z``: the
+    ``_loop.LoopState``, not imported: ``_loop`` imports this module)."""
+    omega_m, integral, law_states, surfaces = z.omega_m, z.integral, z.laws, z.surfaces
     g = params.gains
     model = params.model
     d_omega_m = control.reference_model_derivative(g.ref_a, omega_m, command)
@@ -109,10 +109,7 @@ def output(
     u_e = control.pi_output(g.kp, g.ki, omega_e, integral)
 
     # bases (beta_d's C3 uses the actual surfaces: no algebraic loop)
-    beta_d = control.sigma_pi_basis(
-        model.scales, omega, meas.alpha, meas.beta, meas.rho, meas.V, meas.uvw, meas.theta,
-        meas.phi, meas.throttle, surfaces,
-    )  # fmt: skip
+    beta_d = control.sigma_pi_basis(model.scales, meas, omega, surfaces)
     beta_d = g.direct_basis_gain * beta_d
     basis = structure.basis
     basis_values = basis.values(model.scales, meas.alpha, meas.beta, meas.rho, meas.V)

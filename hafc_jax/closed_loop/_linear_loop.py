@@ -91,10 +91,8 @@ def parts_of_numbers(num: LinearLoopNumbers, g, c):
         good = int(np.flatnonzero(~bad)[0])
         num = LinearLoopNumbers(*(np.where(_row_mask(bad, x), x[good], x) for x in num))
         g, c = (np.where(bad[:, None], x[good], x) for x in (g, c))
-    parts = aircraft_loop.loop_parts(
-        num.A, num.B, num.A1s, num.A2s, num.Bs, num.floor, num.kp, num.ki, g, c, num.tau_s,
-        num.delay_s,
-    )  # fmt: skip
+    ctrl = aircraft_loop.controller_part(num.A1s, num.A2s, num.Bs, num.floor, num.kp, num.ki, g, c)
+    parts = aircraft_loop.loop_parts(num.A, num.B, ctrl, num.tau_s, num.delay_s)
     return parts, ~bad
 
 

@@ -132,10 +132,7 @@ def vector_field(
         if structure.command == "doublet"
         else controller.pilot_command(structure, params.command, params.gains.ref_a, t)
     )
-    out = controller.output(
-        structure, params, c, meas, omega, command, z.omega_m, z.integral, z.laws, z.surfaces,
-        ctx.damage_on, plant,
-    )  # fmt: skip
+    out = controller.output(structure, params, c, meas, omega, command, z, ctx.damage_on, plant)
 
     u_cmd, applied, d_surf, sat = _actuation(structure, params, out.u_cmd, z.surfaces, t, ctx,
                                              first_stage)  # fmt: skip

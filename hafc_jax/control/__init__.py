@@ -7,6 +7,7 @@ from . import _rls as rls
 from ._basis import INDIRECT_BASES as INDIRECT_BASES
 from ._basis import N_SIGMA_PI as N_SIGMA_PI
 from ._basis import BasisScales as BasisScales
+from ._basis import FlightState as FlightState
 from ._basis import GTMBasis as GTMBasis
 from ._basis import IndirectBasis as IndirectBasis
 from ._basis import ReducedBasis as ReducedBasis

@@ -8,7 +8,7 @@ divided by V0, the throttle is a fraction (percent / 100).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import jax.numpy as jnp
 from jax import Array
@@ -23,24 +23,30 @@ class BasisScales(NamedTuple):
     speed_trim: Array  # V0, ft/s
 
 
-def sigma_pi_basis(
-    scales: BasisScales,
-    omega: Array,
-    alpha: Array,
-    beta: Array,
-    rho: Array,
-    speed: Array,
-    uvw: Array,
-    theta: Array,
-    phi: Array,
-    throttle: Array,
-    surfaces: Array,
-) -> Array:
-    """beta_d = [C1 .. C6] (46,) of section II (rates omega (3,), surfaces (3,) rad absolute).
+class FlightState(Protocol):
+    """What the basis reads of the measured flight state (``plant.Measurement`` has it):
+    angles in rad, ``rho`` slug/ft^3, ``V`` ft/s, ``uvw`` (3,) ft/s, throttle a fraction."""
+
+    alpha: Array
+    beta: Array
+    rho: Array
+    V: Array
+    uvw: Array
+    theta: Array
+    phi: Array
+    throttle: Array
+
+
+def sigma_pi_basis(scales: BasisScales, meas: FlightState, omega: Array, surfaces: Array) -> Array:
+    """beta_d = [C1 .. C6] (46,) of section II from the measured flight state ``meas``
+    (``FlightState``), the rates the controller uses ``omega`` (3,) (the measured ones with the
+    gyro noise) and the surfaces (3,) rad absolute.
 
     C1 = qn [1 a b a^2 b^2 ab] (6); C2 = qn omega (x) [1 a b] (9); C3 = qn delta (x) [1 a b] (9);
     C4 = omega (x) omega (9); C5 = omega (x) [u v w]/V0 (9); C6 = [1 theta phi throttle] (4).
     """
+    alpha, beta, rho, speed, uvw = meas.alpha, meas.beta, meas.rho, meas.V, meas.uvw
+    theta, phi, throttle = meas.theta, meas.phi, meas.throttle
     qn = rho * speed**2 / scales.rho_v2_trim
     one_ab = jnp.stack([jnp.ones_like(alpha), alpha, beta])
     c1 = qn * jnp.stack([1.0, alpha, beta, alpha**2, beta**2, alpha * beta])

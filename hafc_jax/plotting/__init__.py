@@ -5,6 +5,7 @@ from ._common import OutputPathError as OutputPathError
 from ._common import check_output as check_output
 from ._common import check_output_dir as check_output_dir
 from ._common import save as save
+from .metrics import HeatmapData as HeatmapData
 from .metrics import heatmap as heatmap
 from .metrics import metric_curves as metric_curves
 from .time_history import time_histories as time_histories

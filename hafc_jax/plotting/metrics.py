@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from ._common import new_figure, set_value_scale, symbol
@@ -83,24 +85,32 @@ def _ticks(values, limit: int = 12):
     return list(range(0, len(v), step))
 
 
+class HeatmapData(NamedTuple):
+    """What ``heatmap`` colours: ``z`` (len(y), len(x)) over the grid axes named ``x_axis``
+    and ``y_axis`` (values ``x``, ``y``); ``failed`` (same shape as z, bool): cells of runs
+    that diverged or went non-finite."""
+
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    x_axis: str
+    y_axis: str
+    failed: np.ndarray | None = None
+
+
 def heatmap(
-    x: np.ndarray,
-    y: np.ndarray,
-    z: np.ndarray,
+    data: HeatmapData,
     *,
-    x_axis: str,
-    y_axis: str,
     zlabel: str,
     title: str = "",
     log_color: bool = False,
-    failed: np.ndarray | None = None,
     marks=(),
     contour=None,
     diverging: bool = False,
 ):
-    """z (len(y), len(x)) over two grid axes, cells labelled by value index (categorical axes,
-    so decades and zeros sit side by side; at most ~12 tick labels an axis). ``failed`` (same
-    shape, bool): cells of runs that diverged or went non-finite, marked with a cross. Cells
+    """``data.z`` (len(y), len(x)) over two grid axes, cells labelled by value index
+    (categorical axes, so decades and zeros sit side by side; at most ~12 tick labels an axis).
+    ``data.failed``: cells of runs that diverged or went non-finite, marked with a cross. Cells
     whose value is inf or nan are grey and say so in the legend. ``marks``: ``(x value,
     y value, label)`` tuples drawn as stars (e.g. the best combination). ``contour``: ``(level,
     label)`` draws z's contour at level, ``(level, label, zc)`` that of another grid ``zc`` (same
@@ -110,6 +120,7 @@ def heatmap(
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
+    x, y, z, x_axis, y_axis, failed = data
     fig, axs = new_figure(height=4.5, sharex=False)
     ax = axs[0, 0]
     z = np.asarray(z, dtype=float)

@@ -7,6 +7,7 @@ match to a relative tolerance of 1e-9. Metrics with a component: ``"ise:q"``.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 
 import numpy as np
@@ -14,7 +15,7 @@ import numpy as np
 from .. import parameters as _names
 from ..sweep import robust as _robust
 from ._common import label, symbol
-from .metrics import heatmap, metric_curves
+from .metrics import HeatmapData, heatmap, metric_curves
 from .time_history import time_histories
 from .weights import weight_histories
 
@@ -487,11 +488,7 @@ def heatmap_figure(
     if isinstance(contour, str):  # "[FIELD=]VALUE", from `hafc plot --contour`
         contour = _contour(res, combos, contour, metric, x, y)
     return heatmap(
-        xu,
-        yu,
-        grid,
-        x_axis=x,
-        y_axis=y,
+        HeatmapData(xu, yu, grid, x, y, failed),
         zlabel=zlab,
         title=_title(
             title,
@@ -501,7 +498,6 @@ def heatmap_figure(
             [x, y, *reduced_axes(res, metric)],
         ),
         log_color=value_scale(metric, grid) == "log",
-        failed=failed,
         marks=marks,
         contour=contour,
     )
@@ -587,40 +583,50 @@ def loop_figure(res, combos, kind: str, *, loop: str = "plant_input", component:
     return fig
 
 
-def figure(
-    res,
-    kind: str,
-    *,
-    select_text=None,
-    component: str = "q",
-    weights: str = "direct",
-    metric: str = "ise:q",
-    x: str = "",
-    y: str = "",
-    title: str = "",
-    loop: str = "plant_input",
-    contour: str | None = None,
-):
-    """Dispatch on ``kind`` (time | weights | metric | heatmap | rootlocus | bode | nyquist).
-    ``contour``: ``[FIELD=]VALUE``, a contour line on a heatmap."""
-    if contour is not None and kind != "heatmap":
+@dataclasses.dataclass(frozen=True)
+class FigureOptions:
+    """What ``figure`` draws, by kind: ``component`` (time, bode, nyquist), ``weights``
+    (weights), ``metric``, ``x`` (metric, heatmap), ``y`` (heatmap), ``title`` (every kind),
+    ``loop`` (bode, nyquist), ``contour`` (heatmap: ``[FIELD=]VALUE``, a contour line)."""
+
+    component: str = "q"
+    weights: str = "direct"
+    metric: str = "ise:q"
+    x: str = ""
+    y: str = ""
+    title: str = ""
+    loop: str = "plant_input"
+    contour: str | None = None
+
+
+def figure(res, kind: str, *, select_text=None, **options):
+    """Dispatch on ``kind`` (time | weights | metric | heatmap | rootlocus | bode | nyquist);
+    ``options``: ``FigureOptions``' fields, by name."""
+    try:
+        o = FigureOptions(**options)
+    except TypeError:
+        unknown = sorted(set(options) - {f.name for f in dataclasses.fields(FigureOptions)})
+        raise FigureError(f"unknown figure option(s): {', '.join(unknown)}") from None
+    if o.contour is not None and kind != "heatmap":
         raise FigureError(f"--contour draws on a heatmap (--kind heatmap), not --kind {kind}")
     combos = select(res, parse_select(select_text))
     if kind in ("bode", "nyquist"):
-        return loop_figure(res, combos, kind, loop=loop, component=component, title=title)
+        return loop_figure(res, combos, kind, loop=o.loop, component=o.component, title=o.title)
     if kind == "time":
-        return time_figure(res, combos, component=component, title=title)
+        return time_figure(res, combos, component=o.component, title=o.title)
     if kind == "weights":
-        return weights_figure(res, combos, weights=weights, title=title)
+        return weights_figure(res, combos, weights=o.weights, title=o.title)
     if kind == "metric":
-        return metric_figure(res, combos, metric=metric, x=x, title=title)
+        return metric_figure(res, combos, metric=o.metric, x=o.x, title=o.title)
     if kind == "heatmap":
-        return heatmap_figure(res, combos, metric=metric, x=x, y=y, title=title, contour=contour)
+        return heatmap_figure(
+            res, combos, metric=o.metric, x=o.x, y=o.y, title=o.title, contour=o.contour
+        )
     if kind == "rootlocus":
         from .sweep_rootlocus import RootLocusError, rootlocus_figure
 
         try:
-            fig = rootlocus_figure(res, combos, title=title)
+            fig = rootlocus_figure(res, combos, title=o.title)
         except RootLocusError as exc:
             raise FigureError(str(exc)) from None
         return fig

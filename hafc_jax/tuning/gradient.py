@@ -104,15 +104,28 @@ def to_coords(p, coords: tuple[str, ...]):
     return np.stack(cols, -1)
 
 
-def _quantities(s, plant, names, coords, quantities, objective, law, x, run, tables, vectors, cn):
-    p = to_params(x, coords)
-    repl = {f: p[i] for i, name in enumerate(names) for f in _fields(name)}
-    run = run._replace(**repl)
-    traj = run_condition(s, plant, tables, vectors, run, cn)
-    ctx = dict(metrics=traj.metrics, run=run, objective=objective, horizon=s.n_steps * s.dt,
-               law=law)  # fmt: skip
-    vals = jnp.stack([jnp.asarray(QUANTITIES[q](ctx), jnp.float64) for q in quantities])
-    return vals, (vals, traj.metrics)
+@dataclasses.dataclass(frozen=True)
+class _Quantities:
+    """The differentiated function: the quantities ``(Q,)`` (and, as auxiliary output, their
+    values and the run's metrics) at the point ``x`` in the tuner's coordinates."""
+
+    s: Structure
+    plant: Any
+    names: tuple[str, ...]
+    coords: tuple[str, ...]
+    quantities: tuple[str, ...]
+    objective: Objective
+    law: Any
+
+    def __call__(self, x, run, tables, vectors, cn):
+        p = to_params(x, self.coords)
+        repl = {f: p[i] for i, name in enumerate(self.names) for f in _fields(name)}
+        run = run._replace(**repl)
+        traj = run_condition(self.s, self.plant, tables, vectors, run, cn)
+        ctx = dict(metrics=traj.metrics, run=run, objective=self.objective,
+                   horizon=self.s.n_steps * self.s.dt, law=self.law)  # fmt: skip
+        vals = jnp.stack([jnp.asarray(QUANTITIES[q](ctx), jnp.float64) for q in self.quantities])
+        return vals, (vals, traj.metrics)
 
 
 @functools.lru_cache(maxsize=64)
@@ -139,7 +152,7 @@ def gradient_function(
     mode = choose_mode(len(names), len(quantities), mode)
     if mode == "reverse":
         s = dataclasses.replace(s, checkpoint=True)
-    f = functools.partial(_quantities, s, plant_of(s), names, coords, quantities, objective, law)
+    f = _Quantities(s, plant_of(s), names, coords, quantities, objective, law)
     jac = jax.jacfwd if mode == "forward" else jax.jacrev
 
     def one(x, run, tables, vectors, cn):
