@@ -6,6 +6,7 @@ killed and resumed, with no combination lost or run twice."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -213,6 +214,33 @@ def wait_idle(client, timeout=120.0):
     raise AssertionError(f"the cluster is still busy: {busy}")
 
 
+SLOW_START_S = 2.0
+
+
+@contextlib.contextmanager
+def slow_block_starts(client, seconds: float = SLOW_START_S):
+    """Every block task starts ``seconds`` late on its worker (a worker plugin sleeping in the
+    task's transition to executing, which also holds the worker's event loop): the blocks run
+    in rounds of one a worker, so a client killed in its second merge (the first round's
+    results) leaves a round that never starts, whatever the machine's load. Without it the
+    blocks (milliseconds each) and the client's merges race: in the CI run of d28dafc, on a
+    loaded machine, every block of the four workers had ended by the second merge."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class SlowStart(WorkerPlugin):  # defined here: pickled by value to the workers
+        name = "hafc-test-slow-start"
+
+        def transition(self, key, start, finish, **kw):
+            if finish == "executing" and str(key).startswith("hafc-block-"):
+                time.sleep(seconds)
+
+    client.register_plugin(SlowStart())
+    try:
+        yield
+    finally:
+        client.unregister_worker_plugin(SlowStart.name)
+
+
 @pytest.mark.parametrize("workers", ["client", "cluster4"])  # 2 and 4 worker processes
 def test_a_killed_client_resumes_from_its_shards_bitwise_equal(
     tmp_path, spec, backend, ref, workers, request
@@ -226,11 +254,13 @@ def test_a_killed_client_resumes_from_its_shards_bitwise_equal(
     argv = ["sweep", str(spec_file), "-o", str(out), "--batch-size", str(BATCH)]
     # one chunk a block: more blocks than workers, so some have not started when it dies
     argv += ["--block-size", str(BATCH), "--cluster", address, "--no-progress"]
-    p = subprocess.run(
-        [*HAFC_KILLED_AT_DONE_WRITE, *argv], env=env, capture_output=True, text=True, timeout=300
-    )
-    assert p.returncode == -signal.SIGKILL, p.stderr
-    wait_idle(client)
+    with slow_block_starts(client):
+        p = subprocess.run(
+            [*HAFC_KILLED_AT_DONE_WRITE, *argv], env=env, capture_output=True, text=True,
+            timeout=300,
+        )  # fmt: skip
+        assert p.returncode == -signal.SIGKILL, p.stderr
+        wait_idle(client)
     with h5py.File(out, "r", swmr=True) as f:  # the killed client left its flags set
         done_out = f["done"][...] == 1
     assert done_out.sum() == BATCH  # the first merged block
