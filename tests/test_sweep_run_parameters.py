@@ -15,7 +15,7 @@ from hafc_jax.cli.main import main
 from hafc_jax.closed_loop import default_params, load_config, simulate
 from hafc_jax.sweep import SpecError, loads_spec
 from hafc_jax.sweep.grid import expand
-from hafc_jax.sweep.runner import batched_params
+from hafc_jax.sweep.rows import batched_params
 
 ROOT = Path(__file__).resolve().parents[1]
 LINEAR = ROOT / "configs" / "linear_damaged_wing.toml"

@@ -280,7 +280,7 @@ def _attrs(plan: Plan, batch_size: int) -> dict:
         "history_stride": int(plan.stride),
         **provenance(),
         **_gradient_attrs(spec),
-        **(plan.options.extra_attrs or {}),
+        **plan.options.extra_attrs,
     }
 
 

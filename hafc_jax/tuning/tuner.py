@@ -366,11 +366,10 @@ def _verify(search: _Search, x, lo, hi, its, st, n_verify: int) -> list[dict]:
     return rounds
 
 
-def _answer(search: _Search, rounds: list[dict]) -> dict | None:
+def _answer(search: _Search, rounds: list[dict], hist: dict) -> dict | None:
     """The best feasible iterate under the limits in use; after a failed refining check, the
     last verified one at its limits (which it puts back in ``search.limits``)."""
     spec, scen = search.spec, search.scen
-    hist = search.history()
     passed = [r for r in rounds if r["stable"]]
     if rounds and not rounds[-1]["stable"] and passed:
         search.limits.update(passed[-1]["limits"])
@@ -404,11 +403,12 @@ def tune(spec: TuneSpec, *, store=None, progress: bool = True) -> dict[str, Any]
     n_verify, verify_note = verify_rounds(spec, cfg)
     x, st = search.descend(x, lo, hi, its)
     rounds = _verify(search, x, lo, hi, its, st, n_verify)
-    best = _answer(search, rounds)
+    hist = search.history()  # the search's rows are all in: built once
+    best = _answer(search, rounds, hist)
     limits = search.limits
     search.bar.set_postfix(_final_postfix(best, limits, dict(t.constraints)))  # its answer
     search.bar.close()
-    return {"history": search.history(), "best": best, "calls": len(search.rows),
+    return {"history": hist, "best": best, "calls": len(search.rows),
             "starts": x.shape[0], "scan": scan, "limits": limits, "verify_runs": len(rounds),
             "verify_rounds": rounds, "verify_note": verify_note, "timings": search.timings,
             "scenarios": list(scen.labels) if scen else [],
