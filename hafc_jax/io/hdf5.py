@@ -10,6 +10,7 @@ never lost and never written twice.
 from __future__ import annotations
 
 import errno
+import io
 import json
 import os
 import time
@@ -179,32 +180,68 @@ def _scale(f: h5py.File, name: str, data, **kw) -> h5py.Dataset:
 
 
 def _create(path: Path, layout: Layout, attrs: Mapping[str, object], batch_size: int) -> None:
-    with h5py.File(path, "w", libver="latest") as f:
-        scales = _create_scales(f, layout)
-        for fl in layout.params:
-            _create_field(f, layout, fl, scales, attrs, batch_size, compress=False)
-        for fl in layout.metrics:
-            _create_field(f, layout, fl, scales, attrs, batch_size, compress=False)
-        for fl in layout.history:
-            _create_field(f, layout, fl, scales, attrs, batch_size, compress=not layout.preallocate)
-        done = f.create_dataset(
-            "done", shape=(layout.n,), dtype="uint8", fillvalue=0, chunks=(min(layout.n, 65536),)
-        )
-        if layout.preallocate:
-            _preallocate(done, 0)
-        done.dims[0].attach_scale(scales["combination"])
-        done.attrs["long_name"] = "1 where the combination's outputs are written (crash-safe)"
+    """The file at ``path``, built by HDF5 in place, or, for a preallocated layout, built in
+    memory and written with plain writes (``_write_image``)."""
+    if not layout.preallocate:
+        with h5py.File(path, "w", libver="latest") as f:
+            _build(f, layout, attrs, batch_size)
+        return
+    image = io.BytesIO()
+    with h5py.File(image, "w", libver="latest") as f:
+        _build(f, layout, attrs, batch_size)
+    _write_image(path, image.getbuffer())
 
-        f.attrs["schema"] = SCHEMA
-        f.attrs["grid_dims"] = [d for d, _, _ in layout.grid_dims]
-        f.attrs["grid_shape"] = np.array([s for _, _, s in layout.grid_dims], dtype=np.int64)
-        f.attrs["grid_json"] = json.dumps(
-            [{"dim": d, "axes": list(a), "size": s} for d, a, s in layout.grid_dims]
-        )
-        f.attrs["metric_names"] = [fl.name for fl in layout.metrics] or [""]
-        f.attrs["history_names"] = [fl.name for fl in layout.history] or [""]
-        for k, v in attrs.items():
-            f.attrs[k] = v
+
+def _write_image(path: Path, image) -> None:
+    """``image`` (a whole HDF5 file) written to ``path``, its blocks reserved first. Why: on a
+    file system that fills up while HDF5 writes (a 64 kB tmpfs, as root: a real ENOSPC),
+    HDF5 fails inside the close that h5py runs from a destructor, the error is ignored there
+    and the process later dies of SIGSEGV or SIGBUS in HDF5 (seen in tests/test_cluster_faults.py:
+    Dask workers killed by signal 11, the block given up as KilledWorker). Here the full disk is
+    an OSError (ENOSPC) from ``posix_fallocate`` or ``write``, before any row is computed, and
+    HDF5 never meets it; the shard's later writes overwrite preallocated chunks in place."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    try:
+        if hasattr(os, "posix_fallocate"):
+            try:
+                os.posix_fallocate(fd, 0, len(image))
+            except OSError as exc:  # a file system without fallocate: the writes will tell
+                if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+                    raise
+        view = memoryview(image)
+        while view:
+            view = view[os.write(fd, view) :]
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _build(f: h5py.File, layout: Layout, attrs: Mapping[str, object], batch_size: int) -> None:
+    scales = _create_scales(f, layout)
+    for fl in layout.params:
+        _create_field(f, layout, fl, scales, attrs, batch_size, compress=False)
+    for fl in layout.metrics:
+        _create_field(f, layout, fl, scales, attrs, batch_size, compress=False)
+    for fl in layout.history:
+        _create_field(f, layout, fl, scales, attrs, batch_size, compress=not layout.preallocate)
+    done = f.create_dataset(
+        "done", shape=(layout.n,), dtype="uint8", fillvalue=0, chunks=(min(layout.n, 65536),)
+    )
+    if layout.preallocate:
+        _preallocate(done, 0)
+    done.dims[0].attach_scale(scales["combination"])
+    done.attrs["long_name"] = "1 where the combination's outputs are written (crash-safe)"
+
+    f.attrs["schema"] = SCHEMA
+    f.attrs["grid_dims"] = [d for d, _, _ in layout.grid_dims]
+    f.attrs["grid_shape"] = np.array([s for _, _, s in layout.grid_dims], dtype=np.int64)
+    f.attrs["grid_json"] = json.dumps(
+        [{"dim": d, "axes": list(a), "size": s} for d, a, s in layout.grid_dims]
+    )
+    f.attrs["metric_names"] = [fl.name for fl in layout.metrics] or [""]
+    f.attrs["history_names"] = [fl.name for fl in layout.history] or [""]
+    for k, v in attrs.items():
+        f.attrs[k] = v
 
 
 def _create_scales(f: h5py.File, layout: Layout) -> dict:
