@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hafc_jax.analysis import analyze_batch
+from hafc_jax.analysis import Inputs, analyze_batch
 
 
 @pytest.mark.parametrize("law", ["direct", "indirect", "hybrid_rls"])
@@ -12,7 +12,7 @@ def test_analyze_batch_flat_real_and_consistent(law):
     gam = np.logspace(-1, 4, n)[:, None]
     kp, ki = np.array([[2.0, 2.5, 1.5]]), np.array([[2.0, 2.0, 1.0]])
     a0, a1 = np.full((n, 3), 0.8), np.full((n, 3), 1.2)
-    out = analyze_batch(kp, ki, gam, 0.1, gam * 10, 50.0, a0, a1, 0.5, law)
+    out = analyze_batch(Inputs(kp, ki, gam, 0.1, gam * 10, 50.0, a0, a1, 0.5), law)
     for k, v in out.items():
         assert isinstance(v, np.ndarray) and v.shape[0] == n, k
         assert not np.iscomplexobj(v), k
@@ -33,16 +33,18 @@ def test_analyze_batch_flat_real_and_consistent(law):
 def test_one_dimensional_inputs_are_refused_whatever_their_length(n):
     # A 1-D (3,) used to be read as one run with three axes, other lengths as N runs.
     with pytest.raises(ValueError, match=rf"kp has shape \({n},\); give a scalar, \(N, 1\)"):
-        analyze_batch(np.full(n, 2.0), 2.0, 10.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.5, "direct")
+        analyze_batch(Inputs(np.full(n, 2.0), 2.0, 10.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.5), "direct")
     with pytest.raises(ValueError, match="gamma has shape"):
-        analyze_batch(2.0, 2.0, np.full(n, 10.0), 0.0, 0.0, 0.0, 1.0, 1.0, 0.5, "direct")
+        analyze_batch(Inputs(2.0, 2.0, np.full(n, 10.0), 0.0, 0.0, 0.0, 1.0, 1.0, 0.5), "direct")
 
 
 def test_other_shapes_are_refused_and_run_counts_must_agree():
     with pytest.raises(ValueError, match=r"alpha0 has shape \(4, 2\)"):
-        analyze_batch(2.0, 2.0, 10.0, 0.0, 0.0, 0.0, np.ones((4, 2)), 1.0, 0.5, "direct")
+        analyze_batch(Inputs(2.0, 2.0, 10.0, 0.0, 0.0, 0.0, np.ones((4, 2)), 1.0, 0.5), "direct")
     with pytest.raises(ValueError, match="the numbers of runs differ"):
-        analyze_batch(2.0, 2.0, np.ones((4, 1)), 0.0, 0.0, 0.0, np.ones((5, 3)), 1.0, 0.5, "direct")
+        analyze_batch(
+            Inputs(2.0, 2.0, np.ones((4, 1)), 0.0, 0.0, 0.0, np.ones((5, 3)), 1.0, 0.5), "direct"
+        )
 
 
 def test_per_run_and_per_axis_inputs_mean_what_they_say():
@@ -50,11 +52,13 @@ def test_per_run_and_per_axis_inputs_mean_what_they_say():
     # and kp[j] (batched equals single).
     gam = np.array([[1.0], [1e3]])
     kp = np.array([[2.0, 3.0, 4.0]])
-    out = analyze_batch(kp, 2.5, gam, 0.0, 0.0, 0.0, 0.8, 1.0, 0.5, "direct")
+    out = analyze_batch(Inputs(kp, 2.5, gam, 0.0, 0.0, 0.0, 0.8, 1.0, 0.5), "direct")
     assert out["eig_real"].shape == (2, 3, 3)
     for i in range(2):
         for j in range(3):
-            one = analyze_batch(kp[0, j], 2.5, gam[i, 0], 0.0, 0.0, 0.0, 0.8, 1.0, 0.5, "direct")
+            one = analyze_batch(
+                Inputs(kp[0, j], 2.5, gam[i, 0], 0.0, 0.0, 0.0, 0.8, 1.0, 0.5), "direct"
+            )
             assert one["eig_real"].shape == (1, 3, 3)  # a scalar is every axis of one run
             for k in ("eig_real", "eig_imag", "lr_phase_margin_deg"):
                 np.testing.assert_allclose(out[k][i, j], one[k][0, 0], rtol=1e-12)

@@ -93,16 +93,16 @@ def test_eigenvalues_are_the_roots_of_eq36_with_the_measured_pe(analysed):
 
 
 def test_matches_a_direct_call_and_keeps_the_inputs(analysed):
-    from hafc_jax.analysis import analyze_batch
+    from hafc_jax.analysis import Inputs, analyze_batch
 
     out, _ = analysed
     with h5py.File(out, "r") as f:
         g = f["analysis"]
         gam = f["param_gamma_q"][...][:, None]
         mu = f["param_mu_q"][...][:, None]
-        direct = analyze_batch(
+        direct = analyze_batch(Inputs(
             np.array([[2.0, 3.0, 4.0]]), np.array([[2.5, 3.0, 1.5]]), gam, mu, 0.0, 0.0,
-            g["alpha0"][...], g["alpha1"][...], g["gamma_pe"][...], "direct",
+            g["alpha0"][...], g["alpha1"][...], g["gamma_pe"][...]), "direct",
         )  # fmt: skip
         for k in ("eig_real", "eig_imag", "plant_delay_margin_s", "lr_phase_margin_deg",
                   "direct_fast_ki_bar", "radius_exact", "kp", "ki", "mu"):  # fmt: skip

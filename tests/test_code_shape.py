@@ -8,11 +8,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1] / "hafc_jax"
 MAX_LINES = 80
 MAX_PARAMS = 10
-# The bounded linear analysis' entry points take the paper's symbols (kp, ki, Gamma, mu, Lambda,
-# R, alpha0, alpha1, gamma_pe), each broadcast per run and per axis, then the law and its own
-# parameters: documented one by one in docs/analysis.md and called positionally in 25 places.
-# Not yet regrouped: the open part of item 6.
-PARAM_EXCEPTIONS = {("analysis/batch.py", "analyze"), ("analysis/batch.py", "analyze_batch")}
+# No exceptions left: the analysis' entry points, the last two (11 parameters), take an
+# ``analysis.Inputs`` since issue 17's stop 34. A new one is named here with its reason.
+PARAM_EXCEPTIONS: set[tuple[str, str]] = set()
 
 
 def _functions():

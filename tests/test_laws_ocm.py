@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hafc_jax.analysis import analyze
+from hafc_jax.analysis import Inputs, analyze
 from hafc_jax.closed_loop import default_params, load_config, simulate
 from hafc_jax.control import error_matrices, lyapunov_p
 from hafc_jax.control._direct import DirectState
@@ -101,7 +101,7 @@ def test_the_analysis_margins_tend_to_the_closed_form(nu):
     errs = []
     for ratio in (1e4, 1e5):
         gamma = ratio * wc[0, 1] * 2.0 * 36.0**2 / (alpha0 * nu)
-        an = analyze(kp, ki, gamma, 0.0, 0.0, 0.0, alpha0, 1.0, 1.0, ("ocm",), nu=nu)
+        an = analyze(Inputs(kp, ki, gamma, 0.0, 0.0, 0.0, alpha0, 1.0, 1.0), ("ocm",), nu=nu)
         e_pm = np.max(np.abs(an.margins.plant.phase_margin_deg / pm - 1.0))
         e_dm = np.max(np.abs(an.margins.plant.delay_margin_s / dm - 1.0))
         errs.append(max(e_pm, e_dm))

@@ -13,7 +13,7 @@ tests/test_benchmark_gtm_port.py (the NumPy port's per-axis rows).
 import numpy as np
 import pytest
 
-from hafc_jax.analysis import analyze_batch
+from hafc_jax.analysis import Inputs, analyze_batch
 from hafc_jax.analysis.excitation import learning_inputs
 from hafc_jax.closed_loop import default_params, load_config, simulate_batch, stack_params
 from hafc_jax.tuning import evaluate
@@ -69,9 +69,9 @@ def test_the_analysis_reads_the_rates_per_axis():
              "mu_r": 0.5}  # fmt: skip
     per_axis = learning_inputs({k: np.array([v]) for k, v in rates.items()}, "direct")
     assert per_axis["gamma"].shape == (1, 3)
-    a = analyze_batch(kp, ki, **per_axis, **pe, law="direct")
+    a = analyze_batch(Inputs(kp, ki, **per_axis, **pe), "direct")
     for axis, g in enumerate((10.0, 300.0, 3e3)):
         one = learning_inputs({"gamma": np.array([g]), "mu": np.array([0.5])}, "direct")
-        b = analyze_batch(kp, ki, **one, **pe, law="direct")
+        b = analyze_batch(Inputs(kp, ki, **one, **pe), "direct")
         for key in ("plant_delay_margin_s", "g", "c"):
             np.testing.assert_array_equal(np.asarray(a[key])[:, axis], np.asarray(b[key])[:, axis])

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hafc_jax.analysis import analyze, pi_lyapunov
+from hafc_jax.analysis import Inputs, analyze, pi_lyapunov
 from hafc_jax.closed_loop import default_params, load_config, simulate
 from hafc_jax.control._direct import DirectState
 from hafc_jax.laws import LAWS, Bases, LawSignals
@@ -64,6 +64,6 @@ def test_large_gamma_is_the_pi_loop_with_the_coupling_ratio(sigma):
     assert int(tr.metrics.status) == 0
     assert rel < 0.01, rel  # measured 2.5e-3 (sigma = 0.05), 8e-4 (0.2)
     # the analysis' coupling is that ratio: g / c = alpha0 / sigma
-    an = analyze(kp[None], ki[None], gamma, 0.0, 0.0, 0.0, alpha0, 1.0, 1.0, ("sigma",),
+    an = analyze(Inputs(kp[None], ki[None], gamma, 0.0, 0.0, 0.0, alpha0, 1.0, 1.0), ("sigma",),
                  sigma=sigma)  # fmt: skip
     np.testing.assert_allclose(an.coupling.g / an.coupling.c, k, rtol=1e-12)

@@ -279,11 +279,13 @@ def test_plot_of_a_damaged_tune_file_is_one_line(missing, tmp_path, capsys):
 
 FLOAT32_CHECK = """
 import hafc_jax
-from hafc_jax.analysis import PrecisionError, analyze, analyze_batch, margins
+from hafc_jax.analysis import Inputs, PrecisionError, analyze, analyze_batch, margins
 from hafc_jax.analysis.margins import margins_flagged
 calls = {
-    "analyze": lambda: analyze(8.0, 36.0, 1e3, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, "direct"),
-    "analyze_batch": lambda: analyze_batch(8.0, 36.0, 1e3, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, "direct"),
+    "analyze": lambda: analyze(Inputs(8.0, 36.0, 1e3, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0), "direct"),
+    "analyze_batch": lambda: analyze_batch(
+        Inputs(8.0, 36.0, 1e3, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0), "direct"
+    ),
     "margins": lambda: margins([[2.0]], [[1.0, 1.0, 1.0]]),
     "margins_flagged": lambda: margins_flagged([[2.0]], [[1.0, 1.0, 1.0]]),
 }

@@ -12,7 +12,7 @@
 import numpy as np
 import pytest
 
-from hafc_jax.analysis import aircraft_delay, aircraft_margins, analyze
+from hafc_jax.analysis import Inputs, aircraft_delay, aircraft_margins, analyze
 from hafc_jax.analysis.excitation import pe_levels
 from hafc_jax.closed_loop import (
     default_params,
@@ -125,8 +125,9 @@ def test_value_equals_the_loop_hafc_analyze_builds(gradient_batch):
     m = simulate(cfg, p).metrics
     pe = pe_levels(*(np.asarray(getattr(m, k))[None] for k in ("pe_alpha0", "pe_alpha1",
                                                              "pe_gamma")))  # fmt: skip
-    an = analyze(np.asarray(cfg.kp)[None], np.asarray(cfg.ki)[None], POINT["gamma"], POINT["mu"],
-                 0.0, 0.0, pe["alpha0"], pe["alpha1"], pe["gamma_pe"], "direct")  # fmt: skip
+    an = analyze(Inputs(np.asarray(cfg.kp)[None], np.asarray(cfg.ki)[None], POINT["gamma"],
+                        POINT["mu"], 0.0, 0.0, pe["alpha0"], pe["alpha1"], pe["gamma_pe"]),
+                 "direct")  # fmt: skip
     parts, ok = loop_parts_of_runs(cfg, stack_params([p]), an.coupling.g, an.coupling.c)
     air = aircraft_margins.analyse(parts)
     assert ok[0] and air.closed_loop_stable[0]
@@ -178,8 +179,9 @@ def test_tuner_answer_meets_the_constraint_by_the_independent_analysis():
     pe = pe_levels(*(np.asarray(getattr(m, k))[None] for k in ("pe_alpha0", "pe_alpha1",
                                                              "pe_gamma")))  # fmt: skip
     pr = best["params"]
-    an = analyze(np.asarray(cfg.kp)[None], np.asarray(cfg.ki)[None], pr["gamma"], pr["mu"], 0.0,
-                 0.0, pe["alpha0"], pe["alpha1"], pe["gamma_pe"], "direct")  # fmt: skip
+    an = analyze(Inputs(np.asarray(cfg.kp)[None], np.asarray(cfg.ki)[None], pr["gamma"],
+                        pr["mu"], 0.0, 0.0, pe["alpha0"], pe["alpha1"], pe["gamma_pe"]),
+                 "direct")  # fmt: skip
     parts, _ = loop_parts_of_runs(cfg, stack_params([p]), an.coupling.g, an.coupling.c)
     air = aircraft_margins.analyse(parts)
     assert air.closed_loop_stable[0]

@@ -20,6 +20,7 @@ from .approximations import relative_errors as relative_errors
 from .approximations import rls_fast as rls_fast
 from .approximations import rls_slow as rls_slow
 from .batch import BatchAnalysis as BatchAnalysis
+from .batch import Inputs as Inputs
 from .batch import analyze as analyze
 from .batch import analyze_batch as analyze_batch
 from .loops import loop_adaptive_signal as loop_adaptive_signal

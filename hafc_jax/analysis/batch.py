@@ -27,7 +27,8 @@ from .transition import characteristic_polynomial
 
 
 class Inputs(NamedTuple):
-    """What the analysis was given, broadcast to (N, 3)."""
+    """The analysis' inputs (``analyze``'s first argument: each a scalar, ``(N, 1)``, ``(1, 3)``
+    or ``(N, 3)``), and what it was given, broadcast to (N, 3) (``BatchAnalysis.inputs``)."""
 
     kp: np.ndarray
     ki: np.ndarray
@@ -38,6 +39,16 @@ class Inputs(NamedTuple):
     alpha0: np.ndarray
     alpha1: np.ndarray
     gamma_pe: np.ndarray
+
+    @classmethod
+    def split(cls, values) -> tuple["Inputs", dict]:
+        """The inputs named in the mapping ``values`` (kp, ki, the learning rates, the PE levels)
+        and the rest of it (a law's own parameters: ``nu``, ``sigma``, ...), for ``analyze``."""
+        missing = [k for k in cls._fields if k not in values]
+        if missing:
+            raise TypeError(f"analysis inputs: {', '.join(missing)} not given")
+        rest = {k: v for k, v in values.items() if k not in cls._fields}
+        return cls(**{k: values[k] for k in cls._fields}), rest
 
 
 class Coupling(NamedTuple):
@@ -75,23 +86,22 @@ class BatchAnalysis(NamedTuple):
     margins: LoopMargins
 
 
-def analyze_batch(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law, **law_params):
+def analyze_batch(inputs: Inputs, law, **law_params):
     """``analyze``'s result flattened into named real arrays (``flat.flatten_analysis``).
     Float64 only, as ``analyze`` (``PrecisionError`` when JAX's x64 is off)."""
     check_precision("analyze_batch")
-    return flatten_analysis(
-        analyze(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law, **law_params)
-    )
+    return flatten_analysis(analyze(inputs, law, **law_params))
 
 
-def analyze(
-    kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, law, **law_params
-) -> BatchAnalysis:
+def analyze(inputs: Inputs, law, **law_params) -> BatchAnalysis:
     """Per-axis bounded linear analysis of a batch.
 
-    Every input is a scalar (all runs and axes), ``(N, 1)`` (one value per run, all axes),
-    ``(1, 3)`` (one value per axis ``[p, q, r]``, all runs, e.g. the gains) or ``(N, 3)``; they
-    broadcast to ``(N, 3)``. A 1-D array is refused: ``(3,)`` could be three runs or three axes.
+    ``inputs`` is an ``Inputs(kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe)`` (the PI
+    gains, the learning rates of (9), (17)-(18) and (23), the PE levels of the runs;
+    ``Inputs.split`` takes them from a mapping). Every input is a scalar (all runs and axes),
+    ``(N, 1)`` (one value per run, all axes), ``(1, 3)`` (one value per axis ``[p, q, r]``, all
+    runs, e.g. the gains) or ``(N, 3)``; they broadcast to ``(N, 3)``. A 1-D array is refused:
+    ``(3,)`` could be three runs or three axes.
     ``law`` in ``("direct", "indirect", "hybrid_rls")`` (the paper's cases), or a tuple of law
     names (``hafc_jax/laws``: their coupling is the sum of the laws' ``coupling``,
     ``coupling.coupling_of``), whose own learning parameters (``nu``, ``sigma``, ...) come as
@@ -105,10 +115,15 @@ def analyze(
     (``hafc_jax.enable_x64()`` switches it on) unless ``HAFC_JAX_X64=0`` asks for float32.
     """
     check_precision("analyze")
+    if not isinstance(inputs, Inputs):
+        raise TypeError(
+            f"analyze: inputs must be an analysis.Inputs(kp, ki, gamma, mu, lam, r, alpha0, "
+            f"alpha1, gamma_pe), not {type(inputs).__name__}"
+        )
     law = case_of(law_names(law))  # a paper case stays its name; ValueError if unknown
     extra = tuple(law_params)
-    names = ("kp", "ki", "gamma", "mu", "lam", "r", "alpha0", "alpha1", "gamma_pe", *extra)
-    given = (kp, ki, gamma, mu, lam, r, alpha0, alpha1, gamma_pe, *law_params.values())
+    names = (*Inputs._fields, *extra)
+    given = (*inputs, *law_params.values())
     vals = [_runs_by_axes(n, v) for n, v in zip(names, given, strict=True)]
     try:
         n_runs = np.broadcast_shapes(*(v.shape for v in vals))[0]

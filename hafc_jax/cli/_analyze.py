@@ -164,7 +164,7 @@ def analyze_file(path, gamma_mode: str | None = None, aircraft: bool = True) -> 
     the aircraft's closed loop (``aircraft_*`` fields)."""
     import numpy as np
 
-    from hafc_jax.analysis import analyze
+    from hafc_jax.analysis import Inputs, analyze
     from hafc_jax.analysis.excitation import DEFAULT_GAMMA_MODE, law_label, learning_inputs
     from hafc_jax.analysis.flat import field_origins, flatten_analysis
     from hafc_jax.cli.errors import UserError
@@ -182,7 +182,8 @@ def analyze_file(path, gamma_mode: str | None = None, aircraft: bool = True) -> 
     learn = learning_inputs(inp["params"], law)
     kp = gains.get("kp", np.asarray(cfg["kp"])[None, :])
     ki = gains.get("ki", np.asarray(cfg["ki"])[None, :])
-    result = analyze(kp, ki, law=law, **learn, **inp["pe"])
+    inputs, law_params = Inputs.split({"kp": kp, "ki": ki, **learn, **inp["pe"]})
+    result = analyze(inputs, law, **law_params)
     out = flatten_analysis(result)
     if aircraft:
         aircraft, aircraft_note = aircraft_fields(

@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from ..analysis import aircraft_margins, analyze
+from ..analysis import Inputs, aircraft_margins, analyze
 from ..analysis.excitation import pe_levels
 from ..closed_loop import (
     STATUS_TRIM_FAILED,
@@ -55,8 +55,9 @@ def _predictions(cfg, params, traj, design):
     m = traj.metrics
     pe = pe_levels(np.asarray(m.pe_alpha0), np.asarray(m.pe_alpha1), np.asarray(m.pe_gamma))
     kp, ki = np.asarray(cfg.kp)[None], np.asarray(cfg.ki)[None]
-    an = analyze(kp, ki, design["gamma"], design["mu"], 0.0, 0.0, pe["alpha0"], pe["alpha1"],
-                 pe["gamma_pe"], "direct")  # fmt: skip
+    inputs = Inputs(kp, ki, design["gamma"], design["mu"], 0.0, 0.0, pe["alpha0"], pe["alpha1"],
+                    pe["gamma_pe"])  # fmt: skip
+    an = analyze(inputs, "direct")
     paper = np.min(an.margins.plant.delay_margin_s, axis=-1)
     parts, converged = loop_parts_of_runs(cfg, params, an.coupling.g, an.coupling.c)
     air = aircraft_margins.analyse(parts)

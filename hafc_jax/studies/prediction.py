@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis import analyze_batch
+from ..analysis import Inputs, analyze_batch
 from ..analysis.excitation import pe_levels
 from ..closed_loop import (
     build,
@@ -86,8 +86,8 @@ def predicted(cfg, gammas, metrics):
     pe = pe_levels(metrics.pe_alpha0, metrics.pe_alpha1, metrics.pe_gamma)
     kp, ki = np.asarray(cfg.kp)[None], np.asarray(cfg.ki)[None]
     g = np.asarray(gammas, float)[:, None]
-    return analyze_batch(kp, ki, g, 0.0, 0.0, 0.0, pe["alpha0"], pe["alpha1"], pe["gamma_pe"],
-                         "direct")  # fmt: skip
+    inputs = Inputs(kp, ki, g, 0.0, 0.0, 0.0, pe["alpha0"], pe["alpha1"], pe["gamma_pe"])
+    return analyze_batch(inputs, "direct")
 
 
 def frequency_study(gammas, cfg=None):

@@ -666,7 +666,7 @@ def grid_values(
 
 def _grid_rows(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int, over=None) -> dict:
     """``grid_values`` of one run per point."""
-    from ..analysis import analyze_batch
+    from ..analysis import Inputs, analyze_batch
     from ..analysis.coupling import coupling_of
     from ..analysis.excitation import config_law, learning_inputs, pe_levels
     from .objective import LEARNING_FIELDS
@@ -705,11 +705,9 @@ def _grid_rows(spec: TuneSpec, points: dict[str, np.ndarray], chunk: int, over=N
             margin = closed_loop.AircraftMargin(cfg, batch).margin(np.asarray(g), np.asarray(c))
             out[closed_loop.QUANTITY][a:b] = margin[sl]
         if margins:
-            base = {k: li.pop(k) for k in ("gamma", "mu", "lam", "r")}
-            an = analyze_batch(
-                np.asarray(cfg.kp)[None], np.asarray(cfg.ki)[None], **base, **pe, law=law,
-                **({} if isinstance(law, str) else li),
-            )  # fmt: skip
+            gains = {"kp": np.asarray(cfg.kp)[None], "ki": np.asarray(cfg.ki)[None]}
+            inputs, law_params = Inputs.split({**gains, **li, **pe})
+            an = analyze_batch(inputs, law, **({} if isinstance(law, str) else law_params))
             for q in margins:
                 key = "plant_delay_margin_s" if q.startswith("delay") else "plant_phase_margin_deg"
                 out[q][a:b] = an[key][:, MARGIN_AXES[q]][sl]
