@@ -142,6 +142,8 @@ def linearize_batch(
 
 
 _linearize = jax.jit(_linearize_one, compiler_options=ONE_SHOT_COMPILER_OPTIONS)
+# unjitted, for use inside a trace (as trim.trim_traced): (gtm, trim, damage_case, damage_on)
+linearize_traced = _linearize_one
 _linearize_batch = jax.jit(
     jax.vmap(_linearize_one, in_axes=(None, 0, 0, 0)), compiler_options=ONE_SHOT_COMPILER_OPTIONS
 )

@@ -11,7 +11,11 @@ lateral angle (beta, or phi if wings-level) is freed in its place.
 
 The solver is a damped Newton iteration with the Jacobian from ``jax.jacfwd`` (backtracking on
 the residual norm), written with ``lax.while_loop`` so that trim jits and vmaps (e.g. over
-``damage_case``). Damage is fully on (``damage_on = 1``) for ``damage_case > 0``.
+``damage_case``), inside ``lax.custom_root``: the trim is differentiable with respect to
+``eas_kt`` and ``altitude_ft`` (forward and reverse mode) by the implicit function theorem at
+the solution, so the flight condition can be a traced run parameter
+(``closed_loop._numbers.traced_condition_numbers``). Damage is fully on (``damage_on = 1``)
+for ``damage_case > 0``.
 
 ``trim_batch`` trims a whole grid of conditions (arrays of shape (N,)) in one compiled call: the
 vmapped while loop runs until the last row stops, every row frozen at its own stopping point, so
@@ -89,6 +93,50 @@ def _trim_point(z: Array, tas: Array, altitude: Array, wings_level: bool, rudder
     return state, controls, alpha, beta, phi, theta
 
 
+def _size(r):
+    return jnp.max(jnp.abs(r))
+
+
+def _newton(f, z0, max_iter: int):
+    """The damped Newton iteration on ``f`` from ``z0`` -> (z, (residual, iterations))."""
+
+    def cond(carry):
+        _, r, it = carry
+        return (_size(r) > _STOP_TOLERANCE) & (it < max_iter) & jnp.all(jnp.isfinite(r))
+
+    def body(carry):
+        z, r, it = carry
+        dz = jnp.linalg.solve(jax.jacfwd(f)(z), -r)
+        candidates = z[None, :] + _BACKTRACK[:, None] * dz[None, :]
+        residuals = jax.vmap(f)(candidates)
+        sizes = jax.vmap(_size)(residuals)
+        sizes = jnp.where(jnp.isfinite(sizes), sizes, jnp.inf)
+        better = sizes < _size(r)
+        # first step length that reduces the residual, else the smallest one
+        pick = jnp.where(jnp.any(better), jnp.argmax(better), _BACKTRACK.shape[0] - 1)
+        return candidates[pick], residuals[pick], it + 1
+
+    z, r, it = jax.lax.while_loop(cond, body, (z0, f(z0), jnp.asarray(0)))
+    return z, (r, it.astype(z.dtype))  # a float: custom_root's aux fails on integers
+
+
+def _linear_solve(g, y):
+    """The tangent system of the implicit function theorem: ``(dg/dy)^-1 y``."""
+    return jnp.linalg.solve(jax.jacfwd(g)(y), y)
+
+
+def _start_throttle(gtm: GTMModel, tas: Array, altitude: Array) -> Array:
+    """The first of ``_START_THROTTLES`` with positive net thrust on both engines."""
+    atm = atmosphere(altitude)
+    qbar = 0.5 * atm.density * tas * tas
+    starts = jnp.asarray(_START_THROTTLES)
+    net = jax.vmap(
+        lambda c: engine_thrust(100.0 * jnp.stack([c, c]), atm.pressure, qbar, gtm.airframe)
+    )(starts)
+    positive = jnp.all(net > 0.0, axis=1)
+    return starts[jnp.where(jnp.any(positive), jnp.argmax(positive), starts.shape[0] - 1)]
+
+
 def _trim(
     gtm: GTMModel,
     eas_kt: Array,
@@ -116,35 +164,12 @@ def _trim(
         xdot = state_derivative(gtm, state, controls, k, on)
         return jnp.concatenate([xdot.uvw, xdot.pqr])
 
-    def size(r):
-        return jnp.max(jnp.abs(r))
-
-    def cond(carry):
-        _, r, it = carry
-        return (size(r) > _STOP_TOLERANCE) & (it < max_iter) & jnp.all(jnp.isfinite(r))
-
-    def body(carry):
-        z, r, it = carry
-        dz = jnp.linalg.solve(jax.jacfwd(residual)(z), -r)
-        candidates = z[None, :] + _BACKTRACK[:, None] * dz[None, :]
-        residuals = jax.vmap(residual)(candidates)
-        sizes = jax.vmap(size)(residuals)
-        sizes = jnp.where(jnp.isfinite(sizes), sizes, jnp.inf)
-        better = sizes < size(r)
-        # first step length that reduces the residual, else the smallest one
-        pick = jnp.where(jnp.any(better), jnp.argmax(better), _BACKTRACK.shape[0] - 1)
-        return candidates[pick], residuals[pick], it + 1
-
-    atm = atmosphere(altitude)
-    qbar = 0.5 * atm.density * tas * tas
-    starts = jnp.asarray(_START_THROTTLES)
-    net = jax.vmap(
-        lambda c: engine_thrust(100.0 * jnp.stack([c, c]), atm.pressure, qbar, gtm.airframe)
-    )(starts)
-    positive = jnp.all(net > 0.0, axis=1)
-    throttle0 = starts[jnp.where(jnp.any(positive), jnp.argmax(positive), starts.shape[0] - 1)]
-    z0 = jnp.stack([jnp.deg2rad(4.0), 0.0, 0.0, 0.0, 0.0, throttle0])
-    z, r, it = jax.lax.while_loop(cond, body, (z0, residual(z0), jnp.asarray(0)))
+    newton = partial(_newton, max_iter=max_iter)
+    z0 = jnp.stack([jnp.deg2rad(4.0), 0.0, 0.0, 0.0, 0.0, _start_throttle(gtm, tas, altitude)])
+    # derivatives with respect to the condition (eas_kt, altitude_ft) by the implicit function
+    # theorem at the solution (dz = -(dr/dz)^-1 dr/dcondition), not through the iterations
+    z, (r, iterations) = jax.lax.custom_root(residual, z0, newton, _linear_solve, has_aux=True)
+    it = iterations.astype(jnp.asarray(0).dtype)
     state, controls, alpha, beta, phi, theta = point(z)
     return Trim(
         state=state,
@@ -158,10 +183,14 @@ def _trim(
         theta=theta,
         damage_case=k,
         residual=r,
-        converged=(size(r) < TRIM_TOLERANCE) & jnp.all(jnp.isfinite(r)),
+        converged=(_size(r) < TRIM_TOLERANCE) & jnp.all(jnp.isfinite(r)),
         iterations=it,
     )
 
+
+# the trim unjitted, for use inside a trace (jit's compiler options cannot be given to a nested
+# jit): the condition traced (closed_loop._numbers.traced_condition_numbers)
+trim_traced = _trim
 
 trim = partial(
     jax.jit,

@@ -26,6 +26,7 @@ numbers of a run are leaves like any other:
 
 from __future__ import annotations
 
+import functools
 from collections import OrderedDict
 from typing import Any, NamedTuple
 
@@ -164,8 +165,9 @@ def condition_numbers(structure: Structure, eas_kt, altitude_ft, damage_case) ->
             _CACHE.move_to_end(key)
             have[key] = _CACHE[key]
     missing = [key for key in unique if key not in have]
-    if missing:  # host side: not inside a jit trace (the runner's shape probe avoids it)
-        have.update(_solve(missing, synthetic))
+    if missing:  # host side, also when called inside a trace (a learning rate traced):
+        with jax.ensure_compile_time_eval():  # the trims run as top-level programs, not traced
+            have.update(_solve(missing, synthetic))
     rows = [have[key] for key in keys]
     return jax.tree_util.tree_map(lambda *xs: np.stack(xs), *rows)
 
@@ -176,6 +178,44 @@ def _solve(missing: list[tuple], synthetic: bool) -> dict[tuple, ConditionNumber
         value = _synthetic() if synthetic else _one_condition(*key[1:])
         out[key] = _remember(key, jax.tree_util.tree_map(np.asarray, value))
     return out
+
+
+def traced_condition_numbers(
+    structure: Structure, eas_kt: Array, altitude_ft: Array, damage_case: int
+) -> ConditionNumbers:
+    """The numbers of a condition whose ``eas_kt`` and ``altitude_ft`` are traced (jit, vmap,
+    grad, jacfwd over them; scalars, or arrays (N,) solved row by row under ``vmap``), inside
+    the trace: the trims (``aircraft.trim``, differentiable by the implicit function theorem)
+    and their linearisations, not cached. ``damage_case`` is one concrete case (it picks the
+    damaged aircraft's tables and the trim's unknowns). The same arithmetic as the cached path,
+    so a run gives the cached path's values to rounding (tests/test_condition_traced.py)."""
+    eas_kt, altitude_ft = jnp.broadcast_arrays(
+        jnp.asarray(eas_kt, jnp.float64), jnp.asarray(altitude_ft, jnp.float64)
+    )
+    if eas_kt.ndim:
+        one = functools.partial(traced_condition_numbers, structure, damage_case=damage_case)
+        return jax.vmap(one)(eas_kt, altitude_ft)
+    if structure.plant == "linear" and structure.linear_model == "nasa_synthetic":
+        return _synthetic()  # NASA's condition whatever eas_kt and altitude_ft say
+    from ..aircraft import load_gtm
+    from ..aircraft.atmosphere import atmosphere
+    from ..aircraft.linearize import linearize_traced
+    from ..aircraft.trim import trim_traced
+
+    gtm = load_gtm()
+
+    def trimmed(k: int):
+        tr = trim_traced(gtm, eas_kt, altitude_ft, k)
+        on = jnp.asarray(float(k > 0))
+        return tr, linearize_traced(gtm, tr, jnp.asarray(k, jnp.int32), on)
+
+    tr0, lin0 = trimmed(0)
+    trd, lind = trimmed(damage_case) if damage_case else (tr0, lin0)
+    return ConditionNumbers(
+        nominal=_point(tr0), damaged=_point(trd),
+        A_nominal=lin0.A, B_nominal=lin0.B, A_damaged=lind.A, B_damaged=lind.B,
+        rho=atmosphere(altitude_ft).density, converged=tr0.converged & trd.converged,
+    )  # fmt: skip
 
 
 def _where(c, a, b):

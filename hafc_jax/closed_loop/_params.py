@@ -240,12 +240,19 @@ def default_params(config: SimConfig, **overrides: Any) -> RunParams:
     unknown = set(overrides) - set(RunParams._fields)
     if unknown:
         raise ConfigError(f"unknown run parameter(s): {', '.join(sorted(unknown))}")
+    # under a trace (an override is a tracer) the other leaves are NumPy constants of the
+    # trace: a device_put there would make them tracers too (the flight condition and the
+    # damage case then "traced" although only a learning rate was)
+    traced = any(isinstance(v, jax.core.Tracer) for v in jax.tree.leaves(overrides))
     vals = {}
     for name in RunParams._fields:
         v = overrides.get(name, config.run_value(name))
         if names.FIELDS[name].integer:
             v = _integral(name, v)
-        vals[name] = device_array(v, _dtype(name))
+        if traced and not isinstance(v, jax.core.Tracer):
+            vals[name] = np.asarray(v, _dtype(name))
+        else:
+            vals[name] = device_array(v, _dtype(name))
     return check_params(RunParams(**vals), config)
 
 

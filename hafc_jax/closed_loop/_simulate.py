@@ -14,6 +14,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from .. import control
@@ -43,6 +44,7 @@ from ._numbers import (
     aircraft_tables,
     condition_numbers,
     plant_and_model,
+    traced_condition_numbers,
 )
 from ._params import Params, RunParams, _concrete, to_params, vector_leaves
 from ._rk4 import axpy, rk4_increment
@@ -275,25 +277,29 @@ def compiled_batch(config_or_structure):
     return _compiled_batch(_structure_of(config_or_structure))
 
 
-def _condition(rp: RunParams):
-    vals = [_concrete(x) for x in (rp.eas_kt, rp.altitude_ft, rp.damage_case)]
-    if any(v is None for v in vals):
+def _condition_numbers(s: Structure, rp: RunParams) -> ConditionNumbers:
+    """The condition numbers of ``rp``: from the caches (host side) when eas_kt, altitude_ft and
+    damage_case are values, else solved inside the trace (``traced_condition_numbers``: the
+    flight condition differentiable); damage_case is always a value."""
+    e, a, k = (_concrete(x) for x in (rp.eas_kt, rp.altitude_ft, rp.damage_case))
+    if k is None or (k.ndim and (e is None or a is None) and np.unique(k).size > 1):
         raise ConfigError(
-            "eas_kt, altitude_ft and damage_case set the trim and cannot be traced (jit, vmap or"
-            " grad over them): give them as values; every other run parameter may be traced"
+            "damage_case picks the damaged aircraft and cannot be traced (jit, vmap or grad over"
+            " it), nor differ between the runs of a traced flight condition: give it as a value;"
+            " every other run parameter, eas_kt and altitude_ft included, may be traced"
         )
-    return vals
+    if e is None or a is None:
+        return traced_condition_numbers(s, rp.eas_kt, rp.altitude_ft, int(k.ravel()[0]))
+    cn = condition_numbers(s, e, a, k)
+    return tmap(lambda x: x[0], cn) if e.ndim == 0 else cn
 
 
 def inputs(config: SimConfig, rp: RunParams) -> tuple[Any, Any, ConditionNumbers]:
     """(tables, vector leaves, condition numbers) of ``rp``: the host-side part of a run (the
-    trims, cached per condition). Numbers have a leading axis when ``rp``'s leaves do."""
+    trims, cached per condition; inside the trace where the condition is traced). Numbers have
+    a leading axis when ``rp``'s leaves do."""
     s = structure(config)
-    e, a, k = _condition(rp)
-    cn = condition_numbers(s, e, a, k)
-    if e.ndim == 0:
-        cn = tmap(lambda x: x[0], cn)
-    return aircraft_tables(s), vector_leaves(config), cn
+    return aircraft_tables(s), vector_leaves(config), _condition_numbers(s, rp)
 
 
 def check_precision() -> None:
