@@ -67,7 +67,9 @@ def check_gradient_names(names, objective: dict[str, Any]) -> None:
             raise SpecError(f"output.gradients: {n} is an integer run parameter; no dJ/dln({n})")
         if n in _TRIM:
             raise SpecError(
-                f"output.gradients: {n} sets the trim (host side); it cannot be differentiated"
+                f"output.gradients: {n} sets the trim, which a sweep solves on the host; no "
+                f"dJ/dln({n}) here (jax.grad of closed_loop.simulate differentiates it: "
+                "docs/design.md)"
             )
         if n not in known:
             close = difflib.get_close_matches(n, known, n=1)

@@ -74,8 +74,13 @@ def _fields(name: str) -> tuple[str, ...]:
         return pnames.AXIS_GROUPS[name]
     if name not in pnames.FIELDS:
         raise ConfigError(f"unknown run parameter {name!r}")
-    if name in pnames.CONDITION_FIELDS[:3] or pnames.FIELDS[name].integer:
-        raise ConfigError(f"{name} cannot be differentiated (it sets the trim or is an integer)")
+    if pnames.FIELDS[name].integer:
+        raise ConfigError(f"{name} cannot be differentiated (an integer)")
+    if name in pnames.CONDITION_FIELDS[:3]:
+        raise ConfigError(
+            f"{name} cannot be differentiated here: it sets the trim, which batched runs solve"
+            " on the host (jax.grad of closed_loop.simulate differentiates it: docs/design.md)"
+        )
     return (name,)
 
 
