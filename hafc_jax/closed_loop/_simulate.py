@@ -20,8 +20,6 @@ from jax import Array
 from .. import control
 from ..cache.programs import DiskProgram
 from ..control import fixed_order_sum, safe_norm
-from ..plant.gtm import GTMPlant
-from ..plant.linear import LinearPlant
 from . import _controller as controller
 from . import _laws as laws
 from ._config import ConfigError, SimConfig
@@ -44,6 +42,7 @@ from ._numbers import (
     aircraft_tables,
     condition_numbers,
     plant_and_model,
+    plant_of,
     traced_condition_numbers,
 )
 from ._params import Params, RunParams, _concrete, to_params, vector_leaves
@@ -54,11 +53,6 @@ tmap = jax.tree_util.tree_map
 
 
 GUST_STREAM = 2**31 - 1  # the turbulence's noise stream of a run's key (never a step index)
-
-
-def plant_of(s: Structure):
-    """The static plant object of a structure."""
-    return GTMPlant() if s.plant == "gtm" else LinearPlant()
 
 
 def _all_finite(tree) -> Array:

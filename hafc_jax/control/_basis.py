@@ -8,7 +8,8 @@ divided by V0, the throttle is a fraction (percent / 100).
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol
+from dataclasses import dataclass
+from typing import ClassVar, NamedTuple, Protocol
 
 import jax.numpy as jnp
 from jax import Array
@@ -67,26 +68,20 @@ def sigma_pi_index(term: str, axis_or_surface: int) -> int:
 # --- indirect regressor -----------------------------------------------------------------
 
 
+@dataclass(frozen=True)
 class IndirectBasis:
-    """The basis of the indirect regressor Theta (Eq. 14): a static, hashable object that knows
-    its sizes and its own named indices. ``k`` terms per rate and surface, ``kx`` per state.
+    """The basis of the indirect regressor Theta (Eq. 14): a static, hashable object (a frozen
+    dataclass without fields: equal to every instance of its class, ``ReducedBasis()`` as its
+    repr, which keys the stored programs) that knows its sizes and its own named indices. ``k``
+    terms per rate and surface, ``kx`` per state.
 
     Theta = [omega (x) beta_omega, (x / x_scale) (x) beta_x, delta (x) beta_delta], so the row of
     Phi that multiplies rate/state/surface ``j`` times basis term ``l`` is ``block + j k + l``.
     """
 
-    name: str = ""
-    k: int = 1
-    kx: int = 1
-
-    def __hash__(self):
-        return hash((type(self), self.name))
-
-    def __eq__(self, other):
-        return type(self) is type(other)
-
-    def __repr__(self):
-        return f"{type(self).__name__}()"
+    name: ClassVar[str] = ""
+    k: ClassVar[int] = 1
+    kx: ClassVar[int] = 1
 
     @property
     def size(self) -> int:

@@ -1,4 +1,12 @@
-"""Truth models the controller flies: the nonlinear GTM and the linear rate plant of eq. (1)."""
+"""Truth models the controller flies: the nonlinear GTM and the linear rate plant of eq. (1).
+
+``PLANTS`` names them (the config's ``plant`` key); a new plant is a module here with a class
+that follows ``base.Plant`` and one line in ``PLANTS`` (docs/design.md).
+"""
 
 from .base import Measurement as Measurement
 from .base import Plant as Plant
+from .gtm import GTMPlant as GTMPlant
+from .linear import LinearPlant as LinearPlant
+
+PLANTS = {"gtm": GTMPlant, "linear": LinearPlant}

@@ -2,13 +2,23 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from dataclasses import dataclass
+from typing import ClassVar, NamedTuple
 
 import jax.numpy as jnp
 from jax import Array
 
 from ..aircraft import Controls, GTMModel, GTMState, Trim, air_data, state_derivative
 from .base import Measurement
+from .numbers import (
+    ConditionNumbers,
+    ControllerModel,
+    controller_model,
+    gtm_condition,
+    gtm_condition_traced,
+    rate_form,
+    where,
+)
 
 
 class GTMPlantParams(NamedTuple):
@@ -37,14 +47,49 @@ def gtm_plant_params(gtm: GTMModel, tr: Trim, damage_case: Array | None = None) 
     )
 
 
+@dataclass(frozen=True)
 class GTMPlant:
     """Static under jit; pure methods, numbers in GTMPlantParams."""
 
-    def __hash__(self):
-        return hash(type(self))
+    # the conditions it is trimmed at: the key of their memo (closed_loop._numbers)
+    condition_kind: ClassVar[str] = "gtm"
 
-    def __eq__(self, other):
-        return type(self) is type(other)
+    @classmethod
+    def of(cls, structure) -> GTMPlant:
+        """The plant a closed-loop structure names (nothing of it to read)."""
+        return cls()
+
+    def solve_condition(self, eas_kt: float, altitude_ft: float, damage_case: int):
+        """Its numbers at a condition, on the host (cached): the GTM's trims."""
+        return gtm_condition(eas_kt, altitude_ft, damage_case)
+
+    def traced_condition(self, eas_kt: Array, altitude_ft: Array, damage_case: int):
+        """Its numbers with the condition traced (scalars), inside the trace."""
+        return gtm_condition_traced(eas_kt, altitude_ft, damage_case)
+
+    def tables(self) -> GTMModel:
+        """The aero tables it flies (a shared, unbatched argument of the compiled run)."""
+        from ..aircraft import load_gtm
+
+        return load_gtm()
+
+    def params_and_model(
+        self, cn: ConditionNumbers, damage_case: Array, onset_s: Array, tables: GTMModel
+    ) -> tuple[GTMPlantParams, ControllerModel]:
+        """Its pytree and the controller's model for one run (traced): started in the damaged
+        trim, or in the nominal one when the damage comes on later (``onset_s > 0``); the
+        indirect truth is the linearisations' increment, nan when the run starts nominal."""
+        later = onset_s > 0
+        start = where(later, cn.nominal, cn.damaged)
+        pp = GTMPlantParams(
+            gtm=tables, damage_case=jnp.asarray(damage_case, jnp.int32),
+            initial_state=start.state, speed_trim=start.tas, alpha_trim=start.alpha,
+            beta_trim=start.beta, throttle_pct=start.throttle_pct,
+        )  # fmt: skip
+        model = controller_model(cn, start, jnp.full((3, 9), jnp.nan))
+        A1d, A2d, Bd = rate_form(cn.A_damaged, cn.B_damaged)
+        inc = jnp.concatenate([A1d - model.A1s, A2d - model.A2s, Bd - model.Bs], axis=1)
+        return pp, model._replace(truth=jnp.where(later, jnp.nan, inc))
 
     def init(self, params: GTMPlantParams) -> GTMState:
         return params.initial_state
@@ -65,8 +110,8 @@ class GTMPlant:
 
     def indirect_truth(self, params, model, damage_on) -> tuple[Array, Array]:
         """The GTM's linearised increments (damaged minus nominal trim, rate form), valid when
-        the run started in its damaged trim (model.truth_gtm finite) and the damage is not nil."""
-        truth = model.truth_gtm
+        the run started in its damaged trim (model.truth finite) and the damage is not nil."""
+        truth = model.truth
         valid = jnp.all(jnp.isfinite(truth)) & (jnp.sum(jnp.nan_to_num(truth) ** 2) > 0)
         return jnp.nan_to_num(truth), valid
 

@@ -14,6 +14,7 @@ linearisation (nominal and damaged) once it exists.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import jax.numpy as jnp
@@ -21,12 +22,23 @@ import numpy as np
 from jax import Array
 
 from .base import Measurement
+from .numbers import (
+    RATES,
+    XSTATES,
+    ConditionNumbers,
+    ControllerModel,
+    TrimPoint,
+    controller_model,
+    gtm_condition,
+    gtm_condition_traced,
+    rate_form,
+)
+
+LINEAR_MODELS = ("gtm", "nasa_synthetic")
 
 DEG = np.pi / 180.0
 # state indices in [V alpha beta p q r phi theta]
 IV, IA, IB, IP, IQ, IR, IPHI, ITH = range(8)
-RATES = slice(3, 6)
-XSTATES = slice(0, 3)
 
 
 class LinearPlantParams(NamedTuple):
@@ -44,11 +56,6 @@ class LinearPlantParams(NamedTuple):
     phi_trim: Array
     rho: Array  # slug/ft^3
     throttle: Array  # fraction
-
-
-def rate_form(A: Array, B: Array) -> tuple[Array, Array, Array]:
-    """(A1, A2, B_omega) of Eq. (1) from the 8-state model (omega rows)."""
-    return A[RATES, RATES], A[RATES, XSTATES], B[RATES]
 
 
 def nasa_nominal_model() -> tuple[np.ndarray, np.ndarray]:
@@ -164,16 +171,77 @@ def true_increments(params: LinearPlantParams, damage_on: Array) -> tuple[Array,
     return A1 - A1s, A2 - A2s, Bw - Bs
 
 
+def synthetic_condition() -> ConditionNumbers:
+    """NASA's quoted nominal model (75 kt, 300 ft) and the documented synthetic damage
+    (``synthetic_damage``) as a condition's numbers: the same whatever the condition."""
+    from ..aircraft import GTMState
+
+    p = default_params()
+    Ad, Bd = p.A_damaged, p.B_damaged
+    z3 = jnp.zeros(3)
+    pt = TrimPoint(
+        state=GTMState(z3, z3, z3, z3), surfaces=p.surfaces_trim,
+        throttle_pct=jnp.full(2, 100.0 * p.throttle), tas=p.speed_trim, alpha=p.alpha_trim,
+        beta=p.beta_trim, theta=p.theta_trim, phi=p.phi_trim,
+    )  # fmt: skip
+    return ConditionNumbers(pt, pt, p.A_nominal, p.B_nominal, Ad, Bd, p.rho, jnp.asarray(True))
+
+
+@dataclass(frozen=True)
 class LinearPlant:
-    """Eq. (1) as a Plant (static under jit; numbers in LinearPlantParams)."""
+    """The linear rate plant (the paper's equation 1) as a Plant, static under jit, its numbers
+    in LinearPlantParams. ``model``: whose
+    matrices, "gtm" (the GTM linearised about its trims at the run's condition) or
+    "nasa_synthetic" (``synthetic_condition``: no trim, NASA's condition whatever the run's)."""
 
-    n_state = 8
+    model: str = "gtm"
+    n_state = 8  # not a field (no annotation)
 
-    def __hash__(self):
-        return hash(type(self))
+    def __post_init__(self):
+        if self.model not in LINEAR_MODELS:
+            raise ValueError(f"linear model {self.model!r}: expected one of {LINEAR_MODELS}")
 
-    def __eq__(self, other):
-        return type(self) is type(other)
+    @classmethod
+    def of(cls, structure) -> LinearPlant:
+        """The plant a closed-loop structure names (its ``linear_model``)."""
+        return cls(model=structure.linear_model)
+
+    @property
+    def condition_kind(self) -> str:
+        """The key of its conditions' memo (closed_loop._numbers): the synthetic model has
+        one set of numbers for every condition."""
+        return "synthetic" if self.model == "nasa_synthetic" else "gtm"
+
+    def solve_condition(self, eas_kt: float, altitude_ft: float, damage_case: int):
+        """Its numbers at a condition, on the host (cached)."""
+        if self.model == "nasa_synthetic":
+            return synthetic_condition()
+        return gtm_condition(eas_kt, altitude_ft, damage_case)
+
+    def traced_condition(self, eas_kt: Array, altitude_ft: Array, damage_case: int):
+        """Its numbers with the condition traced (scalars), inside the trace."""
+        if self.model == "nasa_synthetic":
+            return synthetic_condition()
+        return gtm_condition_traced(eas_kt, altitude_ft, damage_case)
+
+    def tables(self) -> None:
+        """No tables: its numbers are matrices."""
+        return None
+
+    def params_and_model(
+        self, cn: ConditionNumbers, damage_case: Array, onset_s: Array, tables: None
+    ) -> tuple[LinearPlantParams, ControllerModel]:
+        """Its pytree (the damaged aircraft about the damaged trim, blended from the nominal
+        one by the damage level) and the controller's model for one run (traced); it knows its
+        indirect truth from its own matrices (``indirect_truth``), so ``model.truth`` is nan."""
+        d = cn.damaged
+        pp = LinearPlantParams(
+            A_nominal=cn.A_nominal, B_nominal=cn.B_nominal, A_damaged=cn.A_damaged,
+            B_damaged=cn.B_damaged, surfaces_trim=d.surfaces, speed_trim=d.tas,
+            alpha_trim=d.alpha, beta_trim=d.beta, theta_trim=d.theta, phi_trim=d.phi,
+            rho=cn.rho, throttle=jnp.mean(d.throttle_pct) / 100.0,
+        )  # fmt: skip
+        return pp, controller_model(cn, d, jnp.full((3, 9), jnp.nan))
 
     def init(self, plant_params: LinearPlantParams) -> Array:
         return jnp.zeros(8)
