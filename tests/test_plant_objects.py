@@ -22,16 +22,16 @@ ROOT = Path(__file__).resolve().parents[1] / "hafc_jax"
 NAMING = {"_config.py", "_structure.py"}
 
 
-def _plant_names_in(path: Path) -> list[str]:
-    """Comparisons with a plant's name or reads of ``.linear_model`` in ``path``."""
+def _plant_names_in(source: str, name: str) -> list[str]:
+    """Comparisons with a plant's name or reads of ``.linear_model`` in the module ``source``."""
     found = []
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Compare):
             consts = [c.value for c in ast.walk(node) if isinstance(c, ast.Constant)]
             if any(v in PLANTS or v in ("nasa_synthetic",) for v in consts):
-                found.append(f"{path.name}:{node.lineno}")
+                found.append(f"{name}:{node.lineno}")
         if isinstance(node, ast.Attribute) and node.attr == "linear_model":
-            found.append(f"{path.name}:{node.lineno} .linear_model")
+            found.append(f"{name}:{node.lineno} .linear_model")
     return found
 
 
@@ -40,19 +40,14 @@ def test_no_module_of_the_closed_loop_branches_on_the_plant():
         hit
         for p in sorted((ROOT / "closed_loop").glob("*.py"))
         if p.name not in NAMING
-        for hit in _plant_names_in(p)
+        for hit in _plant_names_in(p.read_text(), p.name)
     ]
     assert found == []
 
 
 def test_the_scanner_sees_a_branch():
     src = "def f(s):\n    return 1 if s.plant == 'gtm' else s.linear_model\n"
-    p = Path(__file__).with_name("_scanner_probe.py")
-    p.write_text(src)
-    try:
-        assert len(_plant_names_in(p)) == 2
-    finally:
-        p.unlink()
+    assert len(_plant_names_in(src, "probe.py")) == 2
 
 
 @pytest.mark.parametrize("cls", [GTMPlant, LinearPlant])

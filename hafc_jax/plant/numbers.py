@@ -101,6 +101,15 @@ def _density(altitude_ft) -> np.ndarray:
     return np.asarray(atmosphere(np.float64(altitude_ft)).density)
 
 
+def _numbers(tr0, trd, lin0, lind, rho, converged) -> ConditionNumbers:
+    """The numbers of a condition from its two trims and their linearisations."""
+    return ConditionNumbers(
+        nominal=_point(tr0), damaged=_point(trd),
+        A_nominal=lin0.A, B_nominal=lin0.B, A_damaged=lind.A, B_damaged=lind.B,
+        rho=rho, converged=converged,
+    )  # fmt: skip
+
+
 def gtm_condition(e: float, a: float, k: int) -> ConditionNumbers:
     """The GTM's trims (nominal and case ``k``) and linearisations at one condition, through the
     on-disk trim cache (hafc_jax.cache: no cold start); NumPy leaves."""
@@ -108,11 +117,8 @@ def gtm_condition(e: float, a: float, k: int) -> ConditionNumbers:
 
     tr0, lin0 = cached_trim_and_linearize(e, a, 0)
     trd, lind = cached_trim_and_linearize(e, a, k) if k else (tr0, lin0)
-    return ConditionNumbers(
-        nominal=_point(tr0), damaged=_point(trd),
-        A_nominal=lin0.A, B_nominal=lin0.B, A_damaged=lind.A, B_damaged=lind.B,
-        rho=_density(a), converged=np.asarray(tr0.converged) & np.asarray(trd.converged),
-    )  # fmt: skip
+    converged = np.asarray(tr0.converged) & np.asarray(trd.converged)
+    return _numbers(tr0, trd, lin0, lind, _density(a), converged)
 
 
 def gtm_condition_traced(eas_kt: Array, altitude_ft: Array, damage_case: int) -> ConditionNumbers:
@@ -133,8 +139,5 @@ def gtm_condition_traced(eas_kt: Array, altitude_ft: Array, damage_case: int) ->
 
     tr0, lin0 = trimmed(0)
     trd, lind = trimmed(damage_case) if damage_case else (tr0, lin0)
-    return ConditionNumbers(
-        nominal=_point(tr0), damaged=_point(trd),
-        A_nominal=lin0.A, B_nominal=lin0.B, A_damaged=lind.A, B_damaged=lind.B,
-        rho=atmosphere(altitude_ft).density, converged=tr0.converged & trd.converged,
-    )  # fmt: skip
+    converged = tr0.converged & trd.converged
+    return _numbers(tr0, trd, lin0, lind, atmosphere(altitude_ft).density, converged)
