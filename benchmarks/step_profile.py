@@ -38,7 +38,7 @@ CONCERNS = (
     ("RLS law (R', Phi')", ("control/_rls",)),
     ("other control (basis, inversion, reference, PI)", ("control/",)),
     ("RK4 stage machinery (axpy, first-stage selections)", ("closed_loop/_rk4",)),
-    ("metrics", ("closed_loop/_metrics",)),
+    ("metrics", ("closed_loop/_metrics", "metrics/")),
     (
         "loop wiring (delay, controller output, vector field)",
         ("closed_loop/_loop", "closed_loop/_delay", "closed_loop/_controller", "plant/"),

@@ -22,6 +22,7 @@ ROOT = Path(__file__).resolve().parent
 PACKAGES = {
     "hafc_jax": "precision switches and the result readers",
     "hafc_jax.laws": "the adaptive laws as objects and their registry",
+    "hafc_jax.metrics": "the per-run metrics as observers and their registry",
     "hafc_jax.control": "the laws' building blocks: sigma-pi basis, direct, Lyapunov, RLS",
     "hafc_jax.aircraft": "NASA's GTM T2: aero tables, trim, linearisation, damage cases",
     "hafc_jax.plant": "the plants the loop flies (GTM, linear model)",

@@ -23,6 +23,7 @@ from ._fields import NONNEGATIVE as NONNEGATIVE
 from ._fields import POSITIVE as POSITIVE
 from ._fields import Field as Field
 from .laws.registry import LAW_FIELDS
+from .metrics.registry import METRICS as OBSERVED
 
 # 0 is the undamaged aircraft, 1..6 NASA's damage cases (hafc_jax/data/gtm_t2/README.md).
 DAMAGE_CASES = range(0, 7)
@@ -34,29 +35,10 @@ TROPOPAUSE_FT = 36089.0  # the atmosphere model is the troposphere's (aircraft/a
 # a run's status (closed_loop.Metrics.status; -1 in a results file: not run yet)
 STATUS_NAMES = {0: "ok", 1: "diverged", 2: "non-finite", 3: "trim failed"}
 
-# every per-run metric (closed_loop.Metrics' fields, docs/controller.md): (units, long name), as
-# the results files label their datasets (CF ``units``, ``long_name``; "1": dimensionless)
-METRICS = {
-    "ise": ("(rad/s)^2 s", "integral of the squared rate tracking error, per axis"),
-    "max_abs_error": ("rad/s", "largest absolute rate tracking error at the step times"),
-    "hf_fraction": ("1", "fraction of the pitch-rate error's energy above the HF cutoff"),
-    "hf_fraction_elevator": ("1", "fraction of the elevator deviation's energy above HF cutoff"),
-    "saturated_time_s": ("s", "time with any surface command at its position limit"),
-    "weight_norm_peak": ("1", "largest Frobenius norm of the direct law's weights"),
-    "weight_norm_final": ("1", "Frobenius norm of the direct law's weights at the end"),
-    "weight_norm_peak_indirect": ("1", "largest Frobenius norm of the indirect law's weights"),
-    "weight_norm_final_indirect": ("1", "Frobenius norm of the indirect law's weights at the end"),
-    "indirect_error": ("1", "relative error of the indirect weights against the true increments"),
-    "status": ("1", "run status: 0 ok, 1 diverged, 2 non-finite, 3 trim failed, -1 not run"),
-    "failure_time_s": ("s", "time of the first failure (inf when ok)"),
-    "pe_alpha0": ("1", "Eq. (30): window mean of beta_d^T beta_d (persistent excitation)"),
-    "pe_alpha1": ("1", "Eq. (62): window mean of Theta^T Theta (persistent excitation)"),
-    "pe_gamma": ("1", "Eq. (29): window sup of |(e^T P b)_i| per axis"),
-    "pe_gamma_norm": ("1", "Eq. (29): window sup of ||e^T P b|| over the axes"),
-    "bound_usage_peak": ("1", "largest use of the divergence bounds while ok (> 1 fails)"),
-    "bound_barrier": ("s", "smooth barrier of the bound usage (the gradient's divergence term)"),
-    "elevator_energy": ("rad^2 s", "integral of the squared elevator deviation from trim"),
-}
+# every per-run metric (closed_loop.Metrics' fields, declared by its observer in hafc_jax/metrics/):
+# (units, long name), as the results files label their datasets (CF ``units``, ``long_name``;
+# "1": dimensionless)
+METRICS = {m.name: (m.units, m.long_name) for m in OBSERVED.values()}
 
 
 def _axes(stem: str, group: str, rule: str, unit: str, symbol: str, label: str) -> list[Field]:

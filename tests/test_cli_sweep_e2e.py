@@ -114,3 +114,16 @@ def test_paper_runs_specs_and_draws_their_figures(swept, capsys, tmp_path):
     capsys.readouterr()
     assert main(argv) == 0  # the second call resumes: nothing re-simulated
     assert "0 run, 3 already done" in capsys.readouterr().out
+
+
+def test_every_metric_is_a_dataset_labelled_by_its_observer(swept):
+    # issue 17 item 4: the writer takes units and long names from the observers' declarations
+    from hafc_jax.closed_loop import Metrics
+    from hafc_jax.metrics import METRICS
+
+    _, _, out = swept
+    with h5py.File(out, "r") as f:
+        for name in Metrics._fields:
+            assert f[name].attrs["units"] == METRICS[name].units, name
+            assert f[name].attrs["long_name"] == METRICS[name].long_name, name
+            assert f[name].shape == ((3, 3) if METRICS[name].per_axis else (3,)), name

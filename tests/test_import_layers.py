@@ -9,8 +9,8 @@ ROOT = Path(__file__).resolve().parents[1] / "hafc_jax"
 
 # lowest first; a package may import its own layer's and lower ones (docs/design.md "Layers")
 LAYERS = {
-    "_fields": 0, "linalg3": 0, "_textfile": 0, "host_devices": 0, "host_arrays": 0,
-    "laws": 1, "parameters": 2, "scenario_set": 3,
+    "_fields": 0, "linalg3": 0, "_textfile": 0, "_lazy": 0, "host_devices": 0, "host_arrays": 0,
+    "laws": 1, "metrics": 1, "parameters": 2, "scenario_set": 3,
     "aircraft": 3, "control": 3, "plant": 4, "cache": 4,
     "analysis": 5, "io": 6, "closed_loop": 6, "tuning": 7, "sweep": 8, "export": 9,
     "plotting": 10, "explore": 10, "studies": 11, "cli": 12, "docs_config": 12, "docs_api": 12,
@@ -126,7 +126,7 @@ def test_no_private_module_is_imported_from_another_package():
             if (
                 private
                 and _package(t) != _package(m)
-                and _package(t) not in ("_fields", "_textfile")
+                and _package(t) not in ("_fields", "_textfile", "_lazy")
             ):
                 bad.append((m, t))
     assert sorted(bad) == []

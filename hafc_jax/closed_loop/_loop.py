@@ -4,7 +4,8 @@
 every state and the algebraic signals the observers read. Update order inside one evaluation
 (docs/controller.md): measure -> controller (reference model and error -> PI -> bases ->
 revised model -> inversion) -> delay -> actuators/plant -> adaptive-law derivatives (they use the
-actual surfaces, so no algebraic loop) -> metric filters and quadratures.
+actual surfaces, so no algebraic loop) -> the metric observers' ODE states (filters,
+quadratures).
 """
 
 from __future__ import annotations
@@ -18,22 +19,13 @@ from .. import control
 from ..aircraft.actuators import ActuatorParams, actuator_rate, saturated
 from ..aircraft.turbulence import N_STATES as N_GUST_STATES
 from ..laws import LawSignals
+from ..metrics import Stage
 from . import _controller as controller
 from . import _laws as laws
+from . import _metrics
 from ._delay import delayed_command
 from ._params import Params
 from ._structure import Structure
-
-
-class Quadratures(NamedTuple):
-    """Integrals accumulated as ODE states (so RK4 integrates them to 4th order)."""
-
-    ise: Array  # (3,) int omega_e^2 dt
-    hf_q: Array  # int (high-passed omega_e,q)^2 dt
-    energy_e: Array  # int (delta_e - delta_e,trim)^2 dt
-    hf_e: Array  # int (high-passed elevator)^2 dt
-    pe_beta: Array  # int over the PE window of beta_d^T beta_d
-    pe_theta: Array  # int over the PE window of Theta^T Theta
 
 
 class LoopState(NamedTuple):
@@ -43,8 +35,7 @@ class LoopState(NamedTuple):
     integral: Array  # (3,) int omega_e
     laws: tuple  # every adaptive law's state, in the order of Structure.laws
     accel_z: Array  # (3,) derivative filter state
-    hp: Array  # (2,) high-pass filter states [q error, elevator]
-    quad: Quadratures
+    metrics: tuple  # every metric observer's ODE states (hafc_jax/metrics/), registry order
     gust: Array  # (6,) Dryden filter states (aircraft/turbulence.py); (0,) without turbulence
 
 
@@ -88,12 +79,10 @@ def initial_state(structure: Structure, plant, params: Params) -> LoopState:
     """The loop at t = 0: the plant at its trim, every controller state at zero, the laws'
     states their own ``init`` (zero weights, R(0) = r I)."""
     zero3 = jnp.zeros(3)
-    s0 = jnp.zeros(())
     return LoopState(
         plant=plant.init(params.plant), surfaces=params.model.surfaces_trim, omega_m=zero3,
         integral=zero3, laws=laws.init_states(structure, params), accel_z=zero3,
-        hp=jnp.zeros(2),
-        quad=Quadratures(zero3, s0, s0, s0, s0, s0),
+        metrics=_metrics.ode_init(),
         gust=jnp.zeros(N_GUST_STATES if structure.turbulence == "dryden" else 0),
     )  # fmt: skip
 
@@ -163,12 +152,13 @@ def vector_field(
     )  # fmt: skip
     d_laws = laws.derivatives(structure, params, z.laws, sig_laws)
 
-    d_hp, d_quad = _metric_derivatives(params, c, z.hp, out.omega_e, applied, ctx.in_window,
-                                       (bases.beta_d, Theta))  # fmt: skip
+    stage = Stage(omega_e=out.omega_e, surf_dev=surf_dev, in_window=ctx.in_window,
+                  hf_cutoff=c.hf_cutoff, beta_d=bases.beta_d, Theta=Theta)  # fmt: skip
+    d_metrics = _metrics.ode_derivative(z.metrics, stage)
 
     dz = LoopState(
         plant=d_plant, surfaces=d_surf, omega_m=out.d_omega_m, integral=d_integral, laws=d_laws,
-        accel_z=d_accel_z, hp=d_hp, quad=d_quad, gust=d_gust,
+        accel_z=d_accel_z, metrics=d_metrics, gust=d_gust,
     )  # fmt: skip
     sig = Signals(
         omega=meas.omega, omega_m=z.omega_m, x=meas.x, omega_e=out.omega_e, command=command,
@@ -198,19 +188,3 @@ def _actuation(structure: Structure, params: Params, u_cmd, surfaces, t, ctx: St
         applied = jnp.clip(u_del, -lim, lim)
         d_surf = jnp.zeros(3)
     return u_cmd, applied, d_surf, sat
-
-
-def _metric_derivatives(params: Params, c, hp, omega_e, applied, w, excitation):
-    """The metric filters and quadratures: high-pass of the q error and of the elevator, the
-    ISE, HF and energy integrands, and the PE integrands inside the window (``w``: 1 inside);
-    ``excitation``: (beta_d, Theta)."""
-    beta_d, Theta = excitation
-    elev_dev = applied[1] - params.model.surfaces_trim[1]
-    y_q = omega_e[1] - hp[0]
-    y_e = elev_dev - hp[1]
-    d_hp = c.hf_cutoff * jnp.stack([y_q, y_e])
-    d_quad = Quadratures(
-        ise=omega_e**2, hf_q=y_q**2, energy_e=elev_dev**2, hf_e=y_e**2,
-        pe_beta=w * jnp.sum(beta_d**2), pe_theta=w * jnp.sum(Theta**2),
-    )  # fmt: skip
-    return d_hp, d_quad

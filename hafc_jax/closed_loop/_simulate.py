@@ -2,9 +2,9 @@
 
 The step composes the parts: ``_rk4`` integrates ``_loop.vector_field`` (plant, actuators,
 controller, laws, metric filters) over one dt, the bounds check freezes a failed run, and the
-observer (``_metrics.observe``) updates the running metrics. Every compiled function is keyed by
-the static ``Structure`` alone; all numbers are arguments (``Params``), so a new learning rate,
-gain, bound or flight condition never recompiles.
+metric observers (hafc_jax/metrics/, ``_metrics.observe``) update their running accumulators.
+Every compiled function is keyed by the static ``Structure`` alone; all numbers are arguments
+(``Params``), so a new learning rate, gain, bound or flight condition never recompiles.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from jax import Array
 from .. import control
 from ..cache.programs import DiskProgram
 from ..control import fixed_order_sum, safe_norm
+from ..metrics import Step
 from . import _controller as controller
 from . import _laws as laws
 from ._config import ConfigError, SimConfig
@@ -199,7 +200,20 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
         )
         usage = bound_usage(s, params, z, s1.x, s1.omega)
         W, Phi = laws.slot_weights(s, z.laws, "direct"), laws.slot_weights(s, z.laws, "model")
-        acc_next = observe(acc, W, Phi, s1, was_ok, now_ok, ctx.in_window, t + dt, usage, dt)
+        acc_next = observe(
+            acc,
+            Step(
+                sig=s1,
+                W=W,
+                Phi=Phi,
+                was_ok=was_ok,
+                now_ok=now_ok,
+                in_window=ctx.in_window,
+                t_next=t + dt,
+                usage=usage,
+                dt=dt,
+            ),
+        )
         return (z_next, buf_next, status_next, acc_next), _history(t, s1, W, Phi, wd_i, ph_i)
 
     if s.checkpoint:
@@ -221,7 +235,7 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
         history = tmap(lambda a, b: jnp.concatenate([a, b[:1]]), history, rest)
     z, _, status, acc = carry
     W, Phi = laws.slot_weights(s, z.laws, "direct"), laws.slot_weights(s, z.laws, "model")
-    metrics = finalize(acc, z.quad, W, Phi, status, dt, _indirect_error(s, plant, params, Phi))
+    metrics = finalize(z.metrics, acc, W, Phi, status, dt, _indirect_error(s, plant, params, Phi))
     return Trajectory(metrics=metrics, history=history, final=FinalWeights(W=W, Phi=Phi))
 
 
