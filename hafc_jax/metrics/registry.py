@@ -20,6 +20,7 @@ _MODULES = (
     "excitation",  # pe_alpha0, pe_alpha1, pe_gamma, pe_gamma_norm
     "bounds",  # bound_usage_peak, bound_barrier
     "effort",  # elevator_energy
+    "excursion",  # alpha_excursion_peak, beta_excursion_peak
 )
 
 OBSERVERS = tuple(importlib.import_module(f"{__package__}.{m}").OBSERVER for m in _MODULES)
