@@ -145,6 +145,33 @@ def test_resume_with_other_spec_is_refused_and_file_untouched(tmp_path):
     assert path.read_bytes() == before and os.stat(path).st_mtime_ns == mtime
 
 
+def _wider_simulate(config, params):
+    """The fake with one metric more: an engine of another version (issue 17 item 4's new
+    metrics met a file started before them)."""
+    traj = fake_simulate_batch(config, params)
+    fields = [(k, jax.Array) for k in traj.metrics._fields] + [("extra", jax.Array)]
+    wider = NamedTuple("WiderMetrics", fields)(*traj.metrics, traj.metrics.hf_fraction)
+    return traj._replace(metrics=wider)
+
+
+def test_resume_by_an_engine_with_other_metrics_is_refused_before_writing(tmp_path):
+    path = tmp_path / "a.h5"
+    run(tmp_path / "ref.h5", batch_size=5)
+    with pytest.raises(Interrupt):
+        run(path, sim=failing_simulate(1000.0), batch_size=5)
+    before = contents(path)
+    with pytest.raises(ResultsFileError, match="other outputs \\(new metrics extra\\)") as info:
+        run(path, sim=_wider_simulate, resume=True)
+    assert "\n" not in str(info.value) and "nothing of this chunk was written" in str(info.value)
+    after = contents(path)
+    assert after.keys() == before.keys()
+    for k in before:
+        if k != "attrs":
+            np.testing.assert_array_equal(after[k], before[k], err_msg=k)
+    run(path, resume=True)  # the engine that started it finishes it, as if never refused
+    assert_same_file(tmp_path / "ref.h5", path)
+
+
 def test_existing_output_needs_resume_or_overwrite(tmp_path):
     path = tmp_path / "a.h5"
     run(path, batch_size=30)

@@ -463,11 +463,14 @@ class SweepWriter:
         grid_index: Mapping[str, np.ndarray],
         time: np.ndarray | None = None,
     ) -> None:
-        """Write the rows ``combos`` (sorted, unique), flush, then mark them done and flush."""
+        """Write the rows ``combos`` (sorted, unique), flush, then mark them done and flush.
+        Rows whose metrics are not the file's (a file of an engine with other outputs, e.g. of
+        an older hafc-jax, resumed) are refused before anything is written."""
         f = self._f
         combos = np.asarray(combos, dtype=np.int64)
         if len(combos) == 0:
             return
+        self._check_outputs(metrics)
         contiguous = combos[-1] - combos[0] + 1 == len(combos)
         sel = slice(int(combos[0]), int(combos[-1]) + 1) if contiguous else combos
         for k, v in params.items():
@@ -485,6 +488,23 @@ class SweepWriter:
         f.flush()
         f["done"][sel] = 1
         f.flush()
+
+    def _check_outputs(self, metrics: Mapping[str, np.ndarray]) -> None:
+        stored = [str(m) for m in np.atleast_1d(self._f.attrs["metric_names"]) if m]
+        if list(metrics) != stored:
+            new = [m for m in metrics if m not in stored]
+            gone = [m for m in stored if m not in metrics]
+            what = "; ".join(
+                s for s in (f"new metrics {', '.join(new)}" if new else "",
+                            f"metrics no longer computed {', '.join(gone)}" if gone else "",
+                            "the same metrics in another order" if not (new or gone) else "")
+                if s
+            )  # fmt: skip
+            raise ResultsFileError(
+                f"{self._f.filename} was written by an engine with other outputs ({what}): "
+                "nothing of this chunk was written; resume it with the version of hafc-jax that "
+                "started it, or start a new file (another -o, or --overwrite)"
+            )
 
     def close(self) -> None:
         try:

@@ -99,6 +99,8 @@ NUMERIC_PARTS = (
     "aircraft",
     "plant",
     "control",
+    "laws",
+    "metrics",
     "closed_loop",
     "cache",
     "data",
