@@ -17,25 +17,39 @@ from . import parameters as names
 from .laws import LAWS
 
 # Sections in the order of the config files' [tables] (a table name is for the reader only:
-# `learning.gamma` and `gamma` are the same key).
+# `learning.gamma` and `gamma` are the same key): first the keys that are not declared in
+# parameters.py (the structure's), then, by GROUP_SECTION, the run parameters and vectors that
+# are (in their declaration order; a per-axis group by its stem: gamma sets gamma_p, ...)
 SECTIONS = {
-    "plant": ("plant", "linear_model", "eas_kt", "altitude_ft", "damage_case", "damage_onset_s",
-              "inversion_model"),
+    "plant": ("plant", "linear_model", "inversion_model"),
     "integration": ("dt", "duration_s", "save_every", "controller", "checkpoint"),
-    "laws": ("laws", "direct", "indirect", "indirect_basis", "direct_basis_gain"),
-    "gains": ("kp", "ki", "ref_a", "inversion_floor"),
-    "command": ("command", "doublet_start_s", "doublet_half_period_s", "doublet_amplitude",
-                "multisine_amplitude", "multisine_freqs_hz", "multisine_start_s"),
-    "actuators": ("actuator", "actuator_tau_s", "position_limit", "rate_limit", "delay_max_s"),
-    "sensors and disturbances": ("accel_estimate", "accel_filter_tau_s", "delay_s",
-                                 "gyro_noise_std", "seed", "turbulence", "turbulence_w20_kt"),
-    "bounds": ("bound_rate", "bound_angle", "bound_speed_fraction", "bound_weight"),
-    "metrics": ("hf_cutoff_factor", "pe_window_s"),
-    # every law's learning parameters: the paper's, then those the laws declare (hafc_jax/laws)
-    # (a per-axis group by its stem: gamma sets gamma_p, gamma_q, gamma_r)
-    "learning": tuple(dict.fromkeys(names.GROUP_OF.get(f.name, f.name) for f in names.RUN_FIELDS
-                                    if f.group == "learning")),
+    "laws": ("laws", "direct", "indirect", "indirect_basis"),
+    "gains": (),
+    "command": ("command",),
+    "actuators": ("actuator", "delay_max_s"),
+    "sensors and disturbances": ("accel_estimate", "turbulence"),
+    "bounds": (),
+    "metrics": (),
+    "learning": (),
+}
+GROUP_SECTION = {
+    "condition": "plant", "damage": "plant", "gains": "gains", "command": "command",
+    "actuation": "actuators", "disturbance": "sensors and disturbances", "bounds": "bounds",
+    "monitor": "metrics", "learning": "learning",
 }  # fmt: skip
+
+
+def section_keys() -> dict[str, tuple[str, ...]]:
+    """Every config key by section, in the order docs/config.md lists them."""
+    out = {s: list(keys) for s, keys in SECTIONS.items()}
+    for f in names.RUN_FIELDS:
+        key = names.GROUP_OF.get(f.name, f.name)
+        if key not in out[GROUP_SECTION[f.group]]:
+            out[GROUP_SECTION[f.group]].append(key)
+    for v in names.VECTORS:
+        out[GROUP_SECTION[v.group]].append(v.name)
+    return {s: tuple(keys) for s, keys in out.items()}
+
 
 # Keys that are not run parameters: (unit, what it is, allowed values beyond the type).
 OTHER = {
@@ -60,19 +74,8 @@ OTHER = {
                  "when laws is not given: the law 'lyapunov' or 'rls')", ""),
     "indirect_basis": ("", "basis of the indirect law: auto (reduced on the linear plant, the "
                        "paper's GTM basis on the GTM), reduced, gtm", ""),
-    "kp": ("1/s", "proportional gain K_p per axis [p, q, r] (also kp_p, kp_q, kp_r)",
-           "each finite, > 0"),
-    "ki": ("1/s^2", "integral gain K_i per axis (also ki_p, ki_q, ki_r)", "each finite, > 0"),
-    "ref_a": ("rad/s", "reference-model bandwidth a per axis (also ref_a_p, ...)",
-              "each finite, > 0"),
     "command": ("", "pitch-rate doublet, or a three-axis multisine", ""),
-    "multisine_amplitude": ("rad/s", "multisine amplitude per axis", "each finite"),
-    "multisine_freqs_hz": ("Hz", "multisine frequencies (their number fixes the structure)",
-                           "each finite, > 0"),
     "actuator": ("", "ideal surfaces or first-order actuators with position and rate limits", ""),
-    "position_limit": ("rad", "surface position limits [aileron, elevator, rudder] "
-                       "(symmetric)", "each finite, > 0"),
-    "rate_limit": ("rad/s", "surface rate limits", "each finite, > 0"),
     "delay_max_s": ("s", "longest transport delay the delay buffer holds", "finite, > 0, >= "
                     "delay_s"),
     "accel_estimate": ("", "angular acceleration for the laws: ideal (the true one) or a "
@@ -80,8 +83,6 @@ OTHER = {
     "turbulence": ("", "none, or Dryden turbulence (MIL-F-8785C) on the GTM's aerodynamics, "
                    "intensity turbulence_w20_kt (docs/aircraft.md)",
                    "'dryden' needs plant = 'gtm' and altitude_ft in [10, 1000]"),
-    "pe_window_s": ("s", "window [t0, t1) of the persistent-excitation levels (Eqs. (29), "
-                    "(30), (62))", "0 <= t0 < t1, t0 < duration_s; t1 may be inf"),
 }  # fmt: skip
 
 _RULES = {
@@ -132,24 +133,29 @@ def rows() -> list[dict[str, str]]:
 
     static = {k.split(" ")[0] for k in STRUCTURE_KEYS}
     fields = SimConfig.model_fields
-    placed = [k for keys in SECTIONS.values() for k in keys]
+    sections = section_keys()
+    placed = [k for keys in sections.values() for k in keys]
     missing = sorted(set(fields) - set(placed))
     if missing:
         raise KeyError(f"config keys without a section in hafc_jax/docs_config.py: {missing}")
     out = []
-    for section, keys in SECTIONS.items():
+    for section, keys in sections.items():
         for key in keys:
             f = fields[key]
             typ, choices = _type(f.annotation)
-            if key in names.FIELDS or key in names.LEARNING_GROUPS:
+            if key in names.FIELDS or key in names.AXIS_GROUPS:
                 p = names.field_of(key)
                 unit, what, allowed = p.unit, p.label, _RULES[p.rule]
                 if p.symbol not in (key, p.label):
                     what = f"{what} ({p.symbol})"
-                if key in names.LEARNING_GROUPS:
+                if key in names.AXIS_GROUPS:
                     members = ", ".join(names.AXIS_GROUPS[key])
-                    what = f"{what} per axis [p, q, r]: one number sets the three (also {members})"
+                    one = ": one number sets the three" if key in names.LEARNING_GROUPS else ""
+                    what = f"{what} per axis [p, q, r]{one} (also {members})"
                     allowed = f"each {allowed}"
+            elif key in names.VECTOR_FIELDS:
+                v = names.VECTOR_FIELDS[key]
+                unit, what, allowed = v.unit, v.label, v.allowed
             elif key in OTHER:
                 unit, what, allowed = OTHER[key]
             else:
@@ -203,7 +209,7 @@ def render() -> str:
                 "| key | type | unit | default | allowed | what | run parameter | recompiles |",
                 "|---|---|---|---|---|---|---|---|",
             ]
-        run = "yes" if r["key"] in names.FIELDS or r["key"] in names.LEARNING_GROUPS else ""
+        run = "yes" if r["key"] in names.FIELDS or r["key"] in names.AXIS_GROUPS else ""
         cells = [f"`{r['key']}`", r["type"], r["unit"], f"`{r['default']}`", r["allowed"],
                  r["what"], run, r["static"]]  # fmt: skip
         lines.append("| " + " | ".join(c.replace("|", "\\|") if c.count("\\|") == 0 else c

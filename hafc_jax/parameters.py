@@ -22,6 +22,7 @@ from ._fields import INTEGER as INTEGER
 from ._fields import NONNEGATIVE as NONNEGATIVE
 from ._fields import POSITIVE as POSITIVE
 from ._fields import Field as Field
+from ._fields import Vector as Vector
 from .laws.registry import LAW_FIELDS
 from .metrics.registry import METRICS as OBSERVED
 
@@ -41,11 +42,12 @@ STATUS_NAMES = {0: "ok", 1: "diverged", 2: "non-finite", 3: "trim failed"}
 METRICS = {m.name: (m.units, m.long_name) for m in OBSERVED.values()}
 
 
-def _axes(stem: str, group: str, rule: str, unit: str, symbol: str, label: str) -> list[Field]:
+def _axes(stem, group, rule, unit, symbol, label, default) -> list[Field]:
     return [
-        Field(f"{stem}_{a}", group, rule, unit, f"{symbol}_{a}", f"{label} ({a} axis)")
+        Field(f"{stem}_{a}", group, rule, unit, f"{symbol}_{a}", f"{label} ({a} axis)",
+              default=default)
         for a in AXES
-    ]
+    ]  # fmt: skip
 
 
 # Dryden turbulence intensities by name (MIL-F-8785C: the wind speed at 20 ft, W20, in kt)
@@ -53,35 +55,53 @@ TURBULENCE_KT = {"light": 15.0, "moderate": 30.0, "severe": 45.0}
 # the altitudes its low-altitude scale lengths and intensities hold for (aircraft/turbulence.py)
 TURBULENCE_ALTITUDE_FT = (10.0, 1000.0)
 
+DEG = math.pi / 180.0
+# the GTM T2's surface actuators: first-order lag, rate and position limits [aileron, elevator,
+# rudder] (the position limits NASA's trim bounds, the lag and rate ours: why, in
+# hafc_jax/aircraft/actuators.py, which reads them here; docs/aircraft.md)
+ACTUATOR_TAU_S = 0.025
+RATE_LIMIT_RAD_S = (150.0 * DEG,) * 3
+POSITION_LIMIT_RAD = (20.0 * DEG, 30.0 * DEG, 30.0 * DEG)  # symmetric: lower = -upper
+
+# Every run parameter, declared once (its default is the config's): in this order the fields
+# of closed_loop.RunParams, the config keys, the Params leaves of each group
 RUN_FIELDS: tuple[Field, ...] = (
     # learning rates (Eqs. (15), (17)-(18), (22)-(23)), per axis: the direct weights' and the
     # indirect estimates' column of each axis has its own (docs/controller.md, "Per-axis rates")
-    *_axes("gamma", "learning", NONNEGATIVE, "", "Γ", "direct learning rate"),
-    *_axes("mu", "learning", NONNEGATIVE, "", "μ", "e-modification"),
-    *_axes("lam", "learning", NONNEGATIVE, "", "Λ", "Lyapunov indirect learning rate"),
-    *_axes("eta", "learning", NONNEGATIVE, "", "η", "indirect e-modification"),
+    *_axes("gamma", "learning", NONNEGATIVE, "", "Γ", "direct learning rate", 0.0),
+    *_axes("mu", "learning", NONNEGATIVE, "", "μ", "e-modification", 0.0),
+    *_axes("lam", "learning", NONNEGATIVE, "", "Λ", "Lyapunov indirect learning rate", 0.0),
+    *_axes("eta", "learning", NONNEGATIVE, "", "η", "indirect e-modification", 0.0),
     # one number: the RLS covariance belongs to the regressor Theta that the three axes share
     Field("r", "learning", NONNEGATIVE, "", "R", "normalisation / RLS initial covariance"),
     # the learning parameters that the laws beyond the paper bring (hafc_jax/laws/registry.py)
     *LAW_FIELDS,
     # PI gains and the reference model (Eqs. (5), (6), (9))
-    *_axes("kp", "gains", POSITIVE, "1/s", "K_p", "proportional gain"),
-    *_axes("ki", "gains", POSITIVE, "1/s^2", "K_i", "integral gain"),
-    *_axes("ref_a", "gains", POSITIVE, "rad/s", "a", "reference-model bandwidth"),
-    Field("direct_basis_gain", "gains", POSITIVE, "", "k_β", "overall factor on beta_d"),
-    Field("inversion_floor", "gains", NONNEGATIVE, "", "ε_inv", "Tikhonov floor / ||B*||_F"),
+    *_axes("kp", "gains", POSITIVE, "1/s", "K_p", "proportional gain", 3.0),
+    *_axes("ki", "gains", POSITIVE, "1/s^2", "K_i", "integral gain", 3.0),
+    *_axes("ref_a", "gains", POSITIVE, "rad/s", "a", "reference-model bandwidth", 2.0),
+    # docs/controller.md, "Bases and their scaling"
+    Field("direct_basis_gain", "gains", POSITIVE, "", "k_β", "overall factor on beta_d",
+          default=0.3),
+    Field("inversion_floor", "gains", NONNEGATIVE, "", "ε_inv", "Tikhonov floor / ||B*||_F",
+          default=1e-5),
     # command
-    Field("doublet_amplitude", "command", FINITE, "rad/s", "q_cmd", "doublet amplitude"),
-    Field("doublet_start_s", "command", NONNEGATIVE, "s", "t_0", "doublet start"),
-    Field("doublet_half_period_s", "command", POSITIVE, "s", "T/2", "doublet half period"),
-    Field("multisine_start_s", "command", NONNEGATIVE, "s", "t_ms", "multisine start"),
+    Field("doublet_amplitude", "command", FINITE, "rad/s", "q_cmd", "doublet amplitude",
+          default=0.05),
+    Field("doublet_start_s", "command", NONNEGATIVE, "s", "t_0", "doublet start", default=1.0),
+    Field("doublet_half_period_s", "command", POSITIVE, "s", "T/2", "doublet half period",
+          default=2.0),
+    Field("multisine_start_s", "command", NONNEGATIVE, "s", "t_ms", "multisine start",
+          default=0.5),
     # actuators and sensors
-    Field("actuator_tau_s", "actuator", POSITIVE, "s", "τ", "actuator time constant"),
-    Field("accel_filter_tau_s", "actuator", POSITIVE, "s", "τ_f", "rate-derivative filter"),
+    Field("actuator_tau_s", "actuation", POSITIVE, "s", "τ", "actuator time constant",
+          default=ACTUATOR_TAU_S, leaf="tau_s"),
+    Field("accel_filter_tau_s", "actuation", POSITIVE, "s", "τ_f", "rate-derivative filter",
+          default=0.02),
     # disturbances
     Field("delay_s", "disturbance", NONNEGATIVE, "s", "delay (s)", "transport delay"),
     Field("gyro_noise_std", "disturbance", NONNEGATIVE, "rad/s", "gyro noise σ", "gyro noise"),
-    Field("seed", "disturbance", INTEGER, "", "seed", "noise seed", integer=True),
+    Field("seed", "disturbance", INTEGER, "", "seed", "noise seed", integer=True, default=0),
     Field(
         "turbulence_w20_kt",
         "disturbance",
@@ -91,18 +111,41 @@ RUN_FIELDS: tuple[Field, ...] = (
         "Dryden turbulence: wind speed at 20 ft (15 light, 30 moderate, 45 severe)",
     ),
     # divergence bounds
-    Field("bound_rate", "bounds", POSITIVE, "rad/s", "|ω|max", "rate bound"),
-    Field("bound_angle", "bounds", POSITIVE, "rad", "|Δα|max", "alpha/beta deviation bound"),
-    Field("bound_speed_fraction", "bounds", POSITIVE, "", "|ΔV|/V0 max", "speed bound"),
-    Field("bound_weight", "bounds", POSITIVE, "", "||W||max", "weight-norm bound"),
+    Field("bound_rate", "bounds", POSITIVE, "rad/s", "|ω|max", "rate bound", default=5.0,
+          leaf="rate"),
+    Field("bound_angle", "bounds", POSITIVE, "rad", "|Δα|max", "alpha/beta deviation bound",
+          default=0.7, leaf="angle"),
+    Field("bound_speed_fraction", "bounds", POSITIVE, "", "|ΔV|/V0 max", "speed bound",
+          default=0.5, leaf="speed_fraction"),
+    Field("bound_weight", "bounds", POSITIVE, "", "||W||max", "weight-norm bound", default=1e6,
+          leaf="weight"),
     # metrics
-    Field("hf_cutoff_factor", "monitor", POSITIVE, "", "k_HF", "HF cutoff / a_q"),
-    # flight condition and damage (the plant's numbers follow from these by trim)
-    Field("eas_kt", "condition", POSITIVE, "kt", "EAS", "equivalent airspeed"),
-    Field("altitude_ft", "condition", ALTITUDE, "ft", "h", "altitude"),
-    Field("damage_case", "condition", DAMAGE, "", "damage case", "damage case", integer=True),
-    Field("damage_onset_s", "condition", FINITE, "s", "t_dmg", "damage onset"),
-)
+    Field("hf_cutoff_factor", "monitor", POSITIVE, "", "k_HF", "HF cutoff / a_q", default=5.0),
+    # flight condition (the plant's numbers follow from it by trim) and damage
+    Field("eas_kt", "condition", POSITIVE, "kt", "EAS", "equivalent airspeed", default=90.0),
+    Field("altitude_ft", "condition", ALTITUDE, "ft", "h", "altitude", default=300.0),
+    Field("damage_case", "damage", DAMAGE, "", "damage case", "damage case", integer=True,
+          default=4, leaf="case"),
+    Field("damage_onset_s", "damage", FINITE, "s", "t_dmg", "damage onset", leaf="onset_s"),
+)  # fmt: skip
+
+# The config's vectors of numbers (shared by a batch): their one declaration
+VECTORS: tuple[Vector, ...] = (
+    Vector("multisine_amplitude", "command", "rad/s", "multisine amplitude per axis",
+           "each finite", (0.05, 0.05, 0.05)),
+    Vector("multisine_freqs_hz", "command", "Hz",
+           "multisine frequencies (their number fixes the structure)", "each finite, > 0",
+           (0.1, 0.23, 0.41, 0.67), length=None),
+    Vector("position_limit", "actuation", "rad",
+           "surface position limits [aileron, elevator, rudder] (symmetric)", "each finite, > 0",
+           POSITION_LIMIT_RAD),
+    Vector("rate_limit", "actuation", "rad/s", "surface rate limits", "each finite, > 0",
+           RATE_LIMIT_RAD_S),
+    Vector("pe_window_s", "monitor", "s",
+           "window [t0, t1) of the persistent-excitation levels (Eqs. (29), (30), (62))",
+           "0 <= t0 < t1, t0 < duration_s; t1 may be inf", (0.0, math.inf), length=2,
+           leaf="pe_window"),
+)  # fmt: skip
 FIELDS: dict[str, Field] = {f.name: f for f in RUN_FIELDS}
 RUN_FIELD_NAMES = tuple(FIELDS)
 INT_FIELDS = tuple(f.name for f in RUN_FIELDS if f.integer)
@@ -115,6 +158,23 @@ AXIS_GROUPS = {
     stem: tuple(f"{stem}_{a}" for a in AXES) for stem in (*LEARNING_GROUPS, "kp", "ki", "ref_a")
 }
 GROUP_OF = {member: stem for stem, group in AXIS_GROUPS.items() for member in group}
+VECTOR_FIELDS: dict[str, Vector] = {v.name: v for v in VECTORS}
+
+
+def _params_groups() -> dict[str, dict[str, tuple[str, ...]]]:
+    groups: dict[str, dict[str, list[str]]] = {}
+    for f in RUN_FIELDS:
+        if f.group != "condition":  # eas_kt, altitude_ft: trimmed, not read by the step
+            leaf = GROUP_OF.get(f.name) or f.leaf or f.name
+            groups.setdefault(f.group, {}).setdefault(leaf, []).append(f.name)
+    for v in VECTORS:
+        groups.setdefault(v.group, {})[v.leaf or v.name] = [v.name]
+    return {g: {leaf: tuple(src) for leaf, src in leaves.items()} for g, leaves in groups.items()}
+
+
+# closed_loop.Params' groups of numbers (learning, gains, command, ...), each {leaf: the run
+# fields (a per-axis group: its three members, stacked) or the vector it is made of}
+PARAMS_GROUPS = _params_groups()
 
 
 def field_of(name: str) -> Field:

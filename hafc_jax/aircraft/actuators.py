@@ -18,13 +18,12 @@ data; these defaults are ours and documented as such.
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import jax.numpy as jnp
 from jax import Array
 
-DEG = math.pi / 180.0
+from .. import parameters as names
 
 
 class ActuatorParams(NamedTuple):
@@ -34,10 +33,11 @@ class ActuatorParams(NamedTuple):
     upper: Array  # (3,) rad
 
 
-# the defaults as plain Python floats (read by the config without starting JAX)
-TIME_CONSTANT_S = 0.025
-RATE_LIMIT_RAD_S = (150.0 * DEG,) * 3
-POSITION_LIMIT_RAD = (20.0 * DEG, 30.0 * DEG, 30.0 * DEG)  # symmetric: lower = -upper
+# the defaults, declared once with the config's numbers (hafc_jax/parameters.py; why these
+# values: this module's docstring)
+TIME_CONSTANT_S = names.ACTUATOR_TAU_S
+RATE_LIMIT_RAD_S = names.RATE_LIMIT_RAD_S
+POSITION_LIMIT_RAD = names.POSITION_LIMIT_RAD  # symmetric: lower = -upper
 
 
 def default_actuator_params() -> ActuatorParams:

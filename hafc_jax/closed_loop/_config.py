@@ -18,8 +18,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, mo
 
 from .. import parameters as names
 from .._textfile import loads_toml, read_text
-from ..aircraft.actuators import POSITION_LIMIT_RAD, RATE_LIMIT_RAD_S, TIME_CONSTANT_S
-from ..laws import LAW_FIELDS, LAWS
+from ..laws import LAWS
 
 Vec3 = tuple[float, float, float]
 DEG = math.pi / 180.0
@@ -38,6 +37,25 @@ _CONFIG_RUN_KEYS = frozenset(
 )
 
 
+def _declared_keys() -> tuple[dict[str, str], dict[str, Any]]:
+    """The annotations and defaults of the config keys that parameters.py declares."""
+    ann, default = {}, {}
+    for f in names.RUN_FIELDS:
+        stem = names.GROUP_OF.get(f.name)
+        if stem is None:
+            ann[f.name], default[f.name] = ("int" if f.integer else "float"), f.default
+        elif stem not in ann:
+            ann[stem] = "Vec3"
+            default[stem] = tuple(names.FIELDS[m].default for m in names.AXIS_GROUPS[stem])
+    shapes = {3: "Vec3", 2: "tuple[float, float]", None: "tuple[float, ...]"}
+    for v in names.VECTORS:
+        ann[v.name], default[v.name] = shapes[v.length], tuple(v.default)
+    return ann, default
+
+
+RUN_ANNOTATIONS, RUN_DEFAULTS = _declared_keys()
+
+
 class SimConfig(BaseModel):
     """Everything static of one simulation (units: s, rad, rad/s; see docs/controller.md)."""
 
@@ -45,12 +63,9 @@ class SimConfig(BaseModel):
     # the validators read them (and "inf") back as floats
     model_config = ConfigDict(frozen=True, extra="forbid", ser_json_inf_nan="strings")
 
-    # plant and flight condition
+    # plant
     plant: Literal["linear", "gtm"] = "linear"
     linear_model: Literal["gtm", "nasa_synthetic"] = "gtm"  # source of the linear plant
-    eas_kt: float = 90.0
-    altitude_ft: float = 300.0
-    damage_onset_s: float = 0.0
     inversion_model: Literal["nominal", "true"] = "nominal"  # 'true': linear plant only (tests)
     # integration
     dt: float = 0.01
@@ -64,56 +79,19 @@ class SimConfig(BaseModel):
     direct: bool = False
     indirect: Literal["none", "lyapunov", "rls"] = "none"
     indirect_basis: Literal["auto", "reduced", "gtm"] = "auto"
-    direct_basis_gain: float = 0.3  # overall factor on beta_d (docs/controller.md, scaling)
-    # controller gains
-    kp: Vec3 = (3.0, 3.0, 3.0)
-    ki: Vec3 = (3.0, 3.0, 3.0)
-    ref_a: Vec3 = (2.0, 2.0, 2.0)  # reference model bandwidth a per axis, rad/s
-    inversion_floor: float = 1e-5  # Tikhonov floor relative to ||B*||_F
-    # command
+    # command, actuators, sensors
     command: Literal["doublet", "multisine"] = "doublet"
-    doublet_start_s: float = 1.0
-    doublet_half_period_s: float = 2.0
-    multisine_amplitude: Vec3 = (0.05, 0.05, 0.05)  # rad/s per component
-    multisine_freqs_hz: tuple[float, ...] = (0.1, 0.23, 0.41, 0.67)
-    multisine_start_s: float = 0.5
-    # actuators
     actuator: Literal["ideal", "first_order"] = "first_order"
-    # defaults: hafc_jax.aircraft.actuators.default_actuator_params (docs/aircraft.md)
-    actuator_tau_s: float = TIME_CONSTANT_S  # 0.025 s
-    position_limit: Vec3 = POSITION_LIMIT_RAD  # (20, 30, 30) deg
-    rate_limit: Vec3 = RATE_LIMIT_RAD_S  # 150 deg/s
     delay_max_s: float = 0.2
-    # sensors and estimates
     accel_estimate: Literal["ideal", "filter"] = "ideal"
     # Dryden turbulence on the GTM's air data (aircraft/turbulence.py), intensity
     # turbulence_w20_kt; "none": the program has no gust states at all
     turbulence: Literal["none", "dryden"] = "none"
-    accel_filter_tau_s: float = 0.02
-    # divergence bounds
-    bound_rate: float = 5.0  # |p|, |q|, |r| rad/s
-    bound_angle: float = 0.7  # |alpha - alpha0|, |beta - beta0| rad
-    bound_speed_fraction: float = 0.5  # |V - V0| / V0
-    bound_weight: float = 1e6  # Frobenius norm of W_d or Phi
-    # metrics
-    hf_cutoff_factor: float = 5.0  # HF cutoff = factor * ref_a[q]
-    pe_window_s: tuple[float, float] = (0.0, math.inf)
-    # defaults of the batched parameters; gamma, mu, lam, eta per axis (p, q, r): a number sets
-    # the three, a list of three sets each, gamma_q = ... one (as kp)
-    gamma: Vec3 = (0.0, 0.0, 0.0)
-    mu: Vec3 = (0.0, 0.0, 0.0)
-    lam: Vec3 = (0.0, 0.0, 0.0)
-    eta: Vec3 = (0.0, 0.0, 0.0)
-    r: float = 0.0
-    # the learning parameters of the laws beyond the paper (each law declares its own)
-    __annotations__.update({f.name: "float" for f in LAW_FIELDS})
-    vars().update({f.name: f.default for f in LAW_FIELDS})
-    doublet_amplitude: float = 0.05  # rad/s of pitch-rate command
-    delay_s: float = 0.0
-    gyro_noise_std: float = 0.0
-    turbulence_w20_kt: float = 0.0  # Dryden intensity (turbulence = "dryden"): light 15 kt
-    damage_case: int = 4
-    seed: int = 0
+    # every run parameter and vector of numbers, with its default: generated from its one
+    # declaration (hafc_jax/parameters.py, RUN_FIELDS and VECTORS). A per-axis group is one key,
+    # its stem (gamma, mu, lam, eta: one number sets the three axes; kp, ki, ref_a: three)
+    __annotations__.update(RUN_ANNOTATIONS)
+    vars().update(RUN_DEFAULTS)
 
     @model_validator(mode="before")
     @classmethod

@@ -35,69 +35,30 @@ RunParams.__doc__ = (
 LearningParams = RunParams  # the name before the core split (issue 7); same fields and more
 
 
-# a per-axis group (gamma_p, gamma_q, gamma_r) is one (3,) leaf named by its stem
-LEARNING_LEAVES = tuple(
-    dict.fromkeys(
-        names.GROUP_OF.get(f.name, f.name) for f in names.RUN_FIELDS if f.group == "learning"
-    )
-)
-Learning = NamedTuple(  # noqa: UP014 - the fields come from the one list in parameters.py
-    "Learning", [(name, Array) for name in LEARNING_LEAVES]
-)
-Learning.__doc__ = (
+def _group(name: str, doc: str):
+    """The NamedTuple of one of Params' groups, its leaves from ``parameters.PARAMS_GROUPS``."""
+    cls = NamedTuple(name, [(leaf, Array) for leaf in names.PARAMS_GROUPS[name.lower()]])
+    cls.__doc__ = f"{doc} Leaves: {', '.join(cls._fields)} (hafc_jax/parameters.py)."
+    return cls
+
+
+# Params' groups: generated from the declarations in parameters.py (a per-axis group, gamma_p,
+# gamma_q, gamma_r, is one (3,) leaf named by its stem; a vector is the config's)
+Learning = _group(
+    "Learning",
     "The learning parameters of every law: gamma, mu (Eq. (15)), lam, eta (Eq. (17)), each"
     " (3,) (one per axis: p, q, r), r () (Eq. (18) normalisation / Eq. (23) R(0) = r I), then"
     " those the laws beyond the paper declare (hafc_jax/laws); each law reads its own"
-    " (``Law.reads``)."
+    " (``Law.reads``).",
 )
-
-
-class Gains(NamedTuple):
-    kp: Array  # (3,)
-    ki: Array  # (3,)
-    ref_a: Array  # (3,) reference-model bandwidths, rad/s
-    direct_basis_gain: Array
-    inversion_floor: Array  # relative to ||B*||_F
-
-
-class Command(NamedTuple):
-    doublet_amplitude: Array
-    doublet_start_s: Array
-    doublet_half_period_s: Array
-    multisine_amplitude: Array  # (3,)
-    multisine_freqs_hz: Array  # (k,)
-    multisine_start_s: Array
-
-
-class Actuation(NamedTuple):
-    tau_s: Array
-    position_limit: Array  # (3,) rad, symmetric
-    rate_limit: Array  # (3,) rad/s
-    accel_filter_tau_s: Array
-
-
-class Disturbance(NamedTuple):
-    delay_s: Array
-    gyro_noise_std: Array
-    seed: Array  # int32
-    turbulence_w20_kt: Array  # Dryden W20, kt (read where the structure has turbulence)
-
-
-class Bounds(NamedTuple):
-    rate: Array
-    angle: Array
-    speed_fraction: Array
-    weight: Array
-
-
-class Monitor(NamedTuple):
-    hf_cutoff_factor: Array
-    pe_window: Array  # (2,) [start, end) s
-
-
-class Damage(NamedTuple):
-    case: Array  # int32
-    onset_s: Array
+LEARNING_LEAVES = Learning._fields
+Gains = _group("Gains", "PI gains (3,), reference-model bandwidths (3,) rad/s, basis gain, floor.")
+Command = _group("Command", "The pilot's command: doublet and multisine.")
+Actuation = _group("Actuation", "Actuators (position (3,) rad, rate (3,) rad/s) and filter.")
+Disturbance = _group("Disturbance", "Delay, gyro noise, its seed (int32), Dryden W20 (kt).")
+Bounds = _group("Bounds", "The divergence bounds.")
+Monitor = _group("Monitor", "The metrics' settings (the PE window (2,) [start, end) s).")
+Damage = _group("Damage", "The damage case (int32) and its onset (s).")
 
 
 class Params(NamedTuple):
@@ -115,57 +76,39 @@ class Params(NamedTuple):
     model: Any  # ControllerModel: the inversion's nominal model and basis scales
 
 
-class VectorLeaves(NamedTuple):
-    """The config's numbers that are vectors, not run parameters (shared by a batch)."""
+_GROUPS = {
+    c.__name__.lower(): c
+    for c in (Learning, Gains, Command, Actuation, Disturbance, Bounds, Monitor, Damage)
+}
 
-    position_limit: Array
-    rate_limit: Array
-    multisine_amplitude: Array
-    multisine_freqs_hz: Array
-    pe_window: Array
+VectorLeaves = NamedTuple(  # noqa: UP014 - the fields come from parameters.VECTORS
+    "VectorLeaves", [(v.leaf or v.name, Array) for v in names.VECTORS]
+)
+VectorLeaves.__doc__ = (
+    "The config's numbers that are vectors, not run parameters (shared by a batch)."
+)
 
 
 def vector_leaves(config: SimConfig) -> VectorLeaves:
     f = functools.partial(device_array, dtype=np.float64)
-    return VectorLeaves(
-        position_limit=f(config.position_limit),
-        rate_limit=f(config.rate_limit),
-        multisine_amplitude=f(config.multisine_amplitude),
-        multisine_freqs_hz=f(config.multisine_freqs_hz),
-        pe_window=f(config.pe_window_s),
-    )
+    return VectorLeaves(*(f(getattr(config, v.name)) for v in names.VECTORS))
 
 
 def to_params(run: RunParams, vectors: VectorLeaves, plant: Any, model: Any) -> Params:
     """The nested Params of one run (traceable; ``run`` leaves are scalars)."""
-    r = run
 
-    def axes(stem):
-        return jnp.stack([getattr(r, k) for k in names.AXIS_GROUPS[stem]])
+    def leaf(sources: tuple[str, ...]):
+        if sources[0] in names.VECTOR_FIELDS:
+            return getattr(vectors, names.VECTOR_FIELDS[sources[0]].leaf or sources[0])
+        if len(sources) > 1:  # a per-axis group
+            return jnp.stack([getattr(run, k) for k in sources])
+        return getattr(run, sources[0])
 
-    return Params(
-        learning=Learning(
-            *(axes(f) if f in names.AXIS_GROUPS else getattr(r, f) for f in Learning._fields)
-        ),
-        gains=Gains(axes("kp"), axes("ki"), axes("ref_a"), r.direct_basis_gain, r.inversion_floor),
-        command=Command(
-            r.doublet_amplitude,
-            r.doublet_start_s,
-            r.doublet_half_period_s,
-            vectors.multisine_amplitude,
-            vectors.multisine_freqs_hz,
-            r.multisine_start_s,
-        ),  # fmt: skip
-        actuation=Actuation(
-            r.actuator_tau_s, vectors.position_limit, vectors.rate_limit, r.accel_filter_tau_s
-        ),
-        disturbance=Disturbance(r.delay_s, r.gyro_noise_std, r.seed, r.turbulence_w20_kt),
-        bounds=Bounds(r.bound_rate, r.bound_angle, r.bound_speed_fraction, r.bound_weight),
-        monitor=Monitor(r.hf_cutoff_factor, vectors.pe_window),
-        damage=Damage(r.damage_case, r.damage_onset_s),
-        plant=plant,
-        model=model,
-    )
+    groups = {
+        g: cls(*(leaf(src) for src in names.PARAMS_GROUPS[g].values()))
+        for g, cls in _GROUPS.items()
+    }
+    return Params(**groups, plant=plant, model=model)
 
 
 def _concrete(x) -> np.ndarray | None:

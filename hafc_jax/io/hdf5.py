@@ -426,8 +426,9 @@ class SweepWriter:
                         }
                     why = explain({k: as_text(v) for k, v in attrs.items()})
                 what = why or (
-                    f"was written by a different sweep spec or base config (spec hash "
-                    f"{str(stored)[:12]} != {spec_hash[:12]})"
+                    f"was written by a different sweep spec or base config, or by another version"
+                    f" of hafc-jax that hashed them otherwise (spec hash {str(stored)[:12]} != "
+                    f"{spec_hash[:12]})"
                 )
                 raise ResultsFileError(
                     f"{path} {what}; nothing was changed. --resume needs the same spec, "

@@ -165,10 +165,16 @@ def spec_hash(spec: SweepSpec, resolved_config_json: str = "") -> str:
     """sha256 over the spec's identity and the resolved base configuration (JSON text).
 
     Stored in the results file; ``--resume`` refuses a file whose hash differs, so a changed
-    grid, override or base config file cannot be mixed into old results.
+    grid, override or base config file cannot be mixed into old results. The config is hashed
+    as its parsed JSON with sorted keys: the order of the config's keys (``SimConfig``'s field
+    order) does not count.
     """
+    try:
+        config: Any = json.loads(resolved_config_json) if resolved_config_json else ""
+    except ValueError:
+        config = resolved_config_json
     payload = json.dumps(
-        {"spec": spec.identity(), "config": resolved_config_json},
+        {"spec": spec.identity(), "config": config},
         sort_keys=True,
         separators=(",", ":"),
         default=str,
