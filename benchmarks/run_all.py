@@ -38,7 +38,6 @@ SCRIPTS = (
     ("float32", "float32 vs float64: throughput and metric error"),
     ("sweep_throughput", "linear plant: engine vs NumPy ports; sweep memory"),
     ("gradient_cost", "gradient cost over forward cost, memory per point"),
-    ("tuning_study", "hafc tune vs a brute-force grid"),
     ("robust_tuning", "robust hafc tune vs random search and Optuna at equal wall-clock"),
     ("tune_vs_grid", "hafc tune vs the 32 x 32 grid sweep + analyze, warm commands"),
     ("cluster_scaling", "Dask sweep scaling"),
@@ -58,9 +57,18 @@ GPU_SCRIPTS = (
 )
 # scripts that write results: in quick mode their --out goes to a temporary folder, so that a
 # smoke run never overwrites the committed results (float32 writes none then)
-WRITES = ("gtm_throughput", "device_scaling", "margins_speed", "sweep_throughput", "tuning_study",
-          "robust_tuning", "tune_vs_grid", "cluster_scaling", "cluster_faults",
-          "report_load", "start_time")  # fmt: skip
+WRITES = (
+    "gtm_throughput",
+    "device_scaling",
+    "margins_speed",
+    "sweep_throughput",
+    "robust_tuning",
+    "tune_vs_grid",
+    "cluster_scaling",
+    "cluster_faults",
+    "report_load",
+    "start_time",
+)
 
 
 def gpu_card(probe=None) -> str | None:

@@ -94,3 +94,16 @@ def test_the_prediction_study_writes_to_out_and_names_its_gains_as_the_readme(
         with pytest.raises(SystemExit):
             prediction.main(["--quick", "--gains", gains, "--out", str(tmp_path)])
         assert seen[-1].get("kp") == kp
+
+
+def test_the_tuning_study_refuses_bad_choices_in_one_line(capsys):
+    # issue 17 item 8: the tuner-vs-grid study is `hafc study tuning` (hafc_jax/studies/tuning.py)
+    for argv, words in (
+        (["--cases", "direct,foo"], "--cases: unknown 'foo' (known: direct, hybrid)"),
+        (["--methods", ""], "--methods: name at least one"),
+        (["--grids", "32,x"], "--grids: comma-separated integers"),
+        (["--grids", "1"], "--grids: each size must be >= 2"),
+    ):
+        assert main(["study", "tuning", *argv]) == 2
+        err = capsys.readouterr().err
+        assert words in err and err.count("\n") == 1, err

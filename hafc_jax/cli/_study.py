@@ -1,4 +1,5 @@
-"""``hafc study prediction|claims|robust|laws``: the studies behind the README's numbers.
+"""``hafc study prediction|claims|robust|laws|aircraft|turbulence|tuning``: the studies behind
+the README's numbers.
 
 - ``hafc study prediction [--plant linear|gtm] [--gains soft|study] [--quick] [--out DIR]``:
   the prediction-vs-simulation study (``hafc_jax.studies.prediction``; docs/analysis.md): the
@@ -20,6 +21,9 @@
   (``hafc_jax.studies.aircraft_prediction``; docs/analysis.md).
 - ``hafc study turbulence [--spec S] [--results F] [--out DIR]``: the direct law's Gamma in
   Dryden turbulence of every intensity (``hafc_jax.studies.turbulence``; docs/study.md).
+- ``hafc study tuning [--quick] [--grids 32,48] [--cases ...] [--methods ...] [--out DIR]``: the
+  tuner against a brute-force grid on two parameters (``hafc_jax.studies.tuning``;
+  docs/tuning.md section 6).
 """
 
 from __future__ import annotations
@@ -31,12 +35,13 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "study",
         help="run a study behind the README's numbers (prediction, claims, robust, laws, "
-        "aircraft, turbulence)",
+        "aircraft, turbulence, tuning)",
         description="The studies behind the README's numbers: prediction (predicted vs "
         "simulated delay margins and frequencies), claims (the paper's C1-C6 from the sweep "
         "files of `hafc paper`), robust (the single-case design against the robust one), laws "
         "(every law robust-tuned: the law table), aircraft (both delay-margin predictors "
-        "against simulation) and turbulence (Gamma in Dryden turbulence).",
+        "against simulation), turbulence (Gamma in Dryden turbulence) and tuning (the tuner "
+        "against a brute-force grid).",
     )
     sub = p.add_subparsers(dest="study", metavar="STUDY")
     _add_prediction(sub)
@@ -45,6 +50,7 @@ def add_parser(subparsers) -> None:
     _add_laws(sub)
     _add_aircraft(sub)
     _add_turbulence(sub)
+    _add_tuning(sub)
     p.set_defaults(func=lambda args: _usage(p))
 
 
@@ -153,11 +159,34 @@ def _add_turbulence(sub) -> None:
     tu.set_defaults(func=run_turbulence)
 
 
+def _add_tuning(sub) -> None:
+    tn = sub.add_parser(
+        "tuning",
+        help="hafc tune against a brute-force grid on two parameters (docs/tuning.md, 6)",
+        description="The tuners (SQP with its scan, SQP from one start, the augmented "
+        "Lagrangian) against 32 x 32 and 48 x 48 grids for the direct law (Gamma, mu) and the "
+        "hybrid RLS law (Gamma, R) on the damaged GTM under a predicted delay margin, with their "
+        "costs in forward runs measured in the same process (hafc_jax.studies.tuning; about 11 "
+        "min on 2 cores; --quick: an 8 x 8 grid, 8 s runs, 5 steps).",
+    )
+    tn.add_argument("--quick", action="store_true", help="a smoke run")
+    tn.add_argument("--horizon", type=float, default=10.0, help="run length, s")
+    tn.add_argument("--steps", type=int, default=25, help="tuner iterations")
+    tn.add_argument("--grids", default="32,48", help="grid sizes (the finest is the map)")
+    tn.add_argument("--dm", type=float, default=0.05, help="min predicted delay margin, s")
+    tn.add_argument("--cases", default="direct,hybrid", help="direct, hybrid or both")
+    tn.add_argument("--methods", default="sqp,sqp1,al", help="tuners: sqp, sqp1, al")
+    tn.add_argument("--skip-horizon", action="store_true", help="no 10 s / 20 s Gamma scan")
+    tn.add_argument("--out", default="out/study", help="where tuning_study.json and figures go")
+    tn.set_defaults(func=run_tuning)
+
+
 def _usage(p) -> int:
     from hafc_jax.cli.errors import UserError
 
     raise UserError(
-        "name a study: prediction, claims, robust, laws, aircraft or turbulence (hafc study --help)"
+        "name a study: prediction, claims, robust, laws, aircraft, turbulence or tuning (hafc "
+        "study --help)"
     )
 
 
@@ -268,4 +297,32 @@ def run_turbulence(args) -> int:
     print(turbulence.markdown(study))
     for p in turbulence.write(study, args.out):
         print(f"wrote {p}")
+    return 0
+
+
+def run_tuning(args) -> int:
+    from hafc_jax.cli.errors import UserError
+    from hafc_jax.studies import tuning
+
+    cases = tuple(c for c in args.cases.split(",") if c)
+    methods = tuple(m for m in args.methods.split(",") if m)
+    for what, given, known in (
+        ("--cases", cases, tuning.CASES),
+        ("--methods", methods, tuning.METHODS),
+    ):
+        bad = [g for g in given if g not in known]
+        if bad or not given:
+            why = f"unknown {bad[0]!r}" if bad else "name at least one"
+            raise UserError(f"{what}: {why} (known: {', '.join(known)})")
+    try:
+        grids = tuple(int(g) for g in args.grids.split(","))
+    except ValueError:
+        raise UserError(f"--grids: comma-separated integers, got {args.grids!r}") from None
+    if not grids or min(grids) < 2:
+        raise UserError(f"--grids: each size must be >= 2, got {args.grids!r}")
+    _check_out(args.out)
+    tuning.run_study(args.out, quick=args.quick, horizon=args.horizon, steps=args.steps,
+                     grids=grids, dm=args.dm, cases=cases, methods=methods,
+                     skip_horizon=args.skip_horizon)  # fmt: skip
+    print(f"wrote {Path(args.out) / 'tuning_study.json'}")
     return 0

@@ -1,6 +1,6 @@
-"""Tuner against a brute-force grid (issue 9): (ln Gamma, mu) for the direct law and
-(ln Gamma, ln R) for the hybrid RLS law on the damaged GTM, under a minimum predicted delay
-margin.
+"""The tuner against a brute-force grid (issue 9; docs/tuning.md section 6): (ln Gamma, mu) for
+the direct law and (ln Gamma, ln R) for the hybrid RLS law on the damaged GTM, under a minimum
+predicted delay margin.
 
 For each case: brute-force grids over the box (32 x 32 and 48 x 48 by default, evenly spaced
 in the tuner's coordinates; forward runs batched 256 at a time) and their best feasible points
@@ -14,25 +14,25 @@ point as the seconds per point of the batched gradient call at the tuner's batch
 seconds per run of a forward batch of 256 (the grid's), a scan run or a verification run as a
 forward run at its batch over one at 256; *same batch* (the issue's "count a gradient as its
 measured cost in forward runs") -- a gradient point as its seconds over those of a forward run
-at the same batch, every forward run as one. Also the
-horizon dependence of the unconstrained optimum (item 6): Gamma scans at 10 s and 20 s.
+at the same batch, every forward run as one. Also the horizon dependence of the unconstrained
+optimum (item 6): Gamma scans at 10 s and 20 s.
 
-``nice python benchmarks/tuning_study.py [--quick]`` writes docs/figures/tuning_study.json,
-out/tuning_{direct,hybrid}_{sqp,al}.tune.h5 (with the finest grid as the objective map) and
-docs/figures/tuning_{direct,hybrid}.png (the first method's paths).
+``hafc study tuning [--quick] [--out DIR]`` writes DIR/tuning_study.json, DIR/tuning_{direct,
+hybrid}.png (the first method's paths) and DIR/tuning_{direct,hybrid}_{sqp,sqp1,al}.tune.h5
+(with the finest grid as the objective map). It was ``benchmarks/tuning_study.py`` until
+2026-12-25 (issue 17 item 8: a study, not a benchmark).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-FIG_DIR = ROOT / "docs" / "figures"  # the figures go beside the JSON (--out's folder)
+BASE = "configs/gtm_damaged_wing.toml"  # relative to the checkout, as the other studies' specs
 COMMON = """
 base = "{base}"
 [overrides]
@@ -96,7 +96,7 @@ METHODS = {
 
 
 def spec_text(case, T, steps, dm, method="sqp"):
-    common = COMMON.format(base=ROOT / "configs" / "gtm_damaged_wing.toml", T=T)
+    common = COMMON.format(base=BASE, T=T)
     block, starts = METHODS[method]
     sg = s2 = ""
     if starts is not None:
@@ -173,93 +173,113 @@ def _grid_best(spec, grid):
     }  # fmt: skip
 
 
-def run_case(case, T, steps, dm, grids, out_dir, methods=("sqp", "sqp1", "al")):
-    from hafc_jax.io.tune_store import TuneWriter, read_tune
-    from hafc_jax.plotting import save
-    from hafc_jax.plotting.tuning import tune_figure
-    from hafc_jax.tuning.spec import parse_tune_spec
-    from hafc_jax.tuning.tuner import check, objective_map, tune
+def _grids(spec0, grids) -> tuple[dict, dict]:
+    """Each grid's best points and its objective map (the finest is the tuners' map)."""
+    from hafc_jax.tuning.tuner import objective_map
 
-    specs = {m: parse_tune_spec(spec_text(case, T, steps, dm, m)) for m in methods}
-    spec0 = specs[methods[0]]
-    out = {"case": case, "horizon_s": T, "min_delay_margin_s": dm, "grids": {}, "tuners": {}}
-    maps = {}
+    out, maps = {}, {}
     for n in grids:
         t0 = time.perf_counter()
         maps[n] = objective_map(spec0, n)
         g = _grid_best(spec0, maps[n])
         g.update(n=n, runs=int(maps[n]["runs"]), seconds=time.perf_counter() - t0)
-        out["grids"][str(n)] = g
+        out[str(n)] = g
+    return out, maps
+
+
+def _tuner(spec, path: Path, objective_map) -> dict:
+    """One tuner's run, its answer checked, written with the grid's map to ``path``."""
+    from hafc_jax.io.tune_store import TuneWriter
+    from hafc_jax.tuning.tuner import check, tune
+
+    t0 = time.perf_counter()
+    with TuneWriter(path, spec, overwrite=True) as w:
+        res = tune(spec, store=w, progress=False)
+        t_tune = time.perf_counter() - t0
+        w.write_json("best", res["best"])
+        w.write_map(objective_map)
+        best = res["best"]
+        chk = check(spec, best["params"]) if best else None
+        w.write_json("check", chk)
+    hist, scan = res["history"], res["scan"]
+    return {
+        "spec": spec.source_toml, "best": best, "check": chk, "iterations": res["calls"],
+        "starts": res["starts"], "gradient_evaluations": res["calls"] * res["starts"],
+        "scan_runs": scan["runs"] if scan else 0,
+        "verify_runs": res["verify_runs"], "verify_rounds": res["verify_rounds"],
+        "limits": res["limits"],
+        "scan_chosen": ([np.asarray(scan["points"])[i].tolist() for i in scan["chosen"]]
+                        if scan else None),
+        "seconds_incl_compile": t_tune,
+        "diverged_iterates": int(np.sum(hist["status"] != 0)),
+        "objective_path": hist["objective"].tolist(),
+        "params_path": hist["params"].tolist(),
+        "feasible_path": hist["feasible"].astype(int).tolist(),
+        "best_iteration": best["iteration"] if best else None,
+    }  # fmt: skip
+
+
+def _account(tr: dict, cost: dict, grids: dict) -> None:
+    """A tuner's cost in forward runs (both counts) and its answer against each grid's."""
+    # wall-clock count: every evaluation at its measured seconds over those of a run in
+    # the grid's batch of 256 (what a user waits for on this machine)
+    fwd_eq = tr["gradient_evaluations"] * cost["gradient_over_forward"]
+    if tr["scan_runs"]:
+        fwd_eq += tr["scan_runs"] * cost["forward_over_forward"][str(tr["scan_runs"])]
+    fwd_eq += tr["verify_runs"] * cost["forward_over_forward"]["1"]  # batch-1 runs
+    tr["forward_equivalents"] = fwd_eq
+    # the issue's count: a gradient point as its measured cost in forward runs of the
+    # same batch, every forward run (scan, verification) as one run
+    runs = (tr["gradient_evaluations"] * cost["gradient_over_forward_same_batch"]
+            + tr["scan_runs"] + tr["verify_runs"])  # fmt: skip
+    tr["forward_runs_same_batch"] = runs
+    if tr["best"]:
+        it = tr["best_iteration"] + 1
+        tr["forward_equivalents_to_best"] = fwd_eq * it / tr["iterations"]
+    tr["vs_grid"] = {}
+    for n, g in grids.items():
+        ref = g["best_feasible"]["objective"]
+        tr["vs_grid"][n] = {
+            "objective_ratio": tr["best"]["objective"] / ref if tr["best"] else None,
+            "cost_fraction": fwd_eq / g["runs"],
+            "cost_fraction_same_batch": runs / g["runs"],
+            "within_2pct": bool(tr["best"] and tr["best"]["objective"] <= 1.02 * ref),
+            "at_most_a_fifth": bool(fwd_eq <= g["runs"] / 5),
+            "at_most_a_fifth_same_batch": bool(runs <= g["runs"] / 5),
+            "grid_seconds": g["seconds"],
+        }  # fmt: skip
+
+
+def run_case(case, T, steps, dm, grids, out_dir: Path, methods=("sqp", "sqp1", "al")) -> dict:
+    """One case (direct or hybrid): the grids, the tuners, their costs; the first method's
+    figure and every tuner's file in ``out_dir``."""
+    from hafc_jax.io.tune_store import read_tune
+    from hafc_jax.plotting import save
+    from hafc_jax.plotting.tuning import tune_figure
+    from hafc_jax.tuning.spec import parse_tune_spec
+    from hafc_jax.tuning.tuner import check
+
+    specs = {m: parse_tune_spec(spec_text(case, T, steps, dm, m)) for m in methods}
+    spec0 = specs[methods[0]]
+    out = {"case": case, "horizon_s": T, "min_delay_margin_s": dm, "tuners": {}}
+    out["grids"], maps = _grids(spec0, grids)
     finest = max(grids)
     g_fine = out["grids"][str(finest)]
     g_fine["check"] = check(spec0, g_fine["best_feasible"]["params"])
     out_dir.mkdir(parents=True, exist_ok=True)
-    scan_sizes = [specs[m].tune.scan ** 2 for m in methods if specs[m].tune.scan] + [1]
     for m in methods:
-        spec = specs[m]
         path = out_dir / f"tuning_{case}_{m}.tune.h5"
-        t0 = time.perf_counter()
-        with TuneWriter(path, spec, overwrite=True) as w:
-            res = tune(spec, store=w, progress=False)
-            t_tune = time.perf_counter() - t0
-            w.write_json("best", res["best"])
-            w.write_map(maps[finest])
-            best = res["best"]
-            chk = check(spec, best["params"]) if best else None
-            w.write_json("check", chk)
-        hist = res["history"]
-        scan = res["scan"]
-        out["tuners"][m] = {
-            "spec": spec.source_toml, "best": best, "check": chk, "iterations": res["calls"],
-            "starts": res["starts"], "gradient_evaluations": res["calls"] * res["starts"],
-            "scan_runs": scan["runs"] if scan else 0,
-            "verify_runs": res["verify_runs"], "verify_rounds": res["verify_rounds"],
-            "limits": res["limits"],
-            "scan_chosen": ([np.asarray(scan["points"])[i].tolist() for i in scan["chosen"]]
-                            if scan else None),
-            "seconds_incl_compile": t_tune,
-            "diverged_iterates": int(np.sum(hist["status"] != 0)),
-            "objective_path": hist["objective"].tolist(),
-            "params_path": hist["params"].tolist(),
-            "feasible_path": hist["feasible"].astype(int).tolist(),
-            "best_iteration": best["iteration"] if best else None,
-        }  # fmt: skip
+        out["tuners"][m] = _tuner(specs[m], path, maps[finest])
         if m == methods[0]:
             title = f"{case}: {m} tuner vs {finest}x{finest} grid, T = {T:g} s"
-            save(tune_figure(read_tune(path), title), FIG_DIR / f"tuning_{case}.png")
+            save(tune_figure(read_tune(path), title), out_dir / f"tuning_{case}.png")
+    scan_sizes = [specs[m].tune.scan ** 2 for m in methods if specs[m].tune.scan] + [1]
     costs = {n: measured_costs(spec0, n, scan_sizes)
              for n in sorted({tr["starts"] for tr in out["tuners"].values()})}  # fmt: skip
     out["cost"] = costs[out["tuners"][methods[0]]["starts"]]
     out["costs_by_batch"] = {str(n): c for n, c in costs.items()}
     for tr in out["tuners"].values():
-        cost = costs[tr["starts"]]
-        # wall-clock count: every evaluation at its measured seconds over those of a run in
-        # the grid's batch of 256 (what a user waits for on this machine)
-        fwd_eq = tr["gradient_evaluations"] * cost["gradient_over_forward"]
-        if tr["scan_runs"]:
-            fwd_eq += tr["scan_runs"] * cost["forward_over_forward"][str(tr["scan_runs"])]
-        fwd_eq += tr["verify_runs"] * cost["forward_over_forward"]["1"]  # batch-1 runs
-        tr["forward_equivalents"] = fwd_eq
-        # the issue's count: a gradient point as its measured cost in forward runs of the
-        # same batch, every forward run (scan, verification) as one run
-        runs = (tr["gradient_evaluations"] * cost["gradient_over_forward_same_batch"]
-                + tr["scan_runs"] + tr["verify_runs"])  # fmt: skip
-        tr["forward_runs_same_batch"] = runs
-        if tr["best"]:
-            it = tr["best_iteration"] + 1
-            tr["forward_equivalents_to_best"] = fwd_eq * it / tr["iterations"]
-        tr["vs_grid"] = {}
-        for n, g in out["grids"].items():
-            ref = g["best_feasible"]["objective"]
-            tr["vs_grid"][n] = {
-                "objective_ratio": tr["best"]["objective"] / ref if tr["best"] else None,
-                "cost_fraction": fwd_eq / g["runs"],
-                "cost_fraction_same_batch": runs / g["runs"],
-                "within_2pct": bool(tr["best"] and tr["best"]["objective"] <= 1.02 * ref),
-                "at_most_a_fifth": bool(fwd_eq <= g["runs"] / 5),
-                "at_most_a_fifth_same_batch": bool(runs <= g["runs"] / 5),
-                "grid_seconds": g["seconds"],
-            }  # fmt: skip
+        _account(tr, costs[tr["starts"]], out["grids"])
     return out
 
 
@@ -284,33 +304,26 @@ def horizon_scan(n=48):
     return out
 
 
-def main(argv=None):
-    import hafc_jax
-
-    hafc_jax.enable_x64()
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="8 x 8 grid, 8 s, 5 steps (a check)")
-    ap.add_argument("--horizon", type=float, default=10.0)
-    ap.add_argument("--steps", type=int, default=25)
-    ap.add_argument("--grids", default="32,48", help="grid sizes (the finest is the map)")
-    ap.add_argument("--dm", type=float, default=0.05, help="min predicted delay margin, s")
-    ap.add_argument("--cases", default="direct,hybrid")
-    ap.add_argument("--methods", default="sqp,sqp1,al")
-    ap.add_argument("--skip-horizon", action="store_true", help="no 10 s / 20 s Gamma scan")
-    ap.add_argument("--out", default=str(ROOT / "docs" / "figures" / "tuning_study.json"))
-    args = ap.parse_args(argv)
-    global FIG_DIR
-    FIG_DIR = Path(args.out).parent
-    grids = [int(g) for g in args.grids.split(",")]
-    T, steps = (8.0, 5) if args.quick else (args.horizon, args.steps)  # verify needs >= 7.5 s
-    if args.quick:
-        grids = [8]
-    import os
-
+def run_study(
+    out_dir,
+    quick=False,
+    horizon=10.0,
+    steps=25,
+    grids=(32, 48),
+    dm=0.05,
+    cases=("direct", "hybrid"),
+    methods=("sqp", "sqp1", "al"),
+    skip_horizon=False,
+):
+    """The whole study (``quick``: an 8 x 8 grid, 8 s, 5 steps: a check); writes
+    ``out_dir/tuning_study.json`` and returns its contents."""
+    out_dir = Path(out_dir)
+    T, steps = (8.0, 5) if quick else (horizon, steps)  # verify needs >= 7.5 s
+    grids = [8] if quick else list(grids)
     res = {"load_before": os.getloadavg(), "cases": {}}
     t0 = time.perf_counter()
-    for case in args.cases.split(","):
-        r = run_case(case, T, steps, args.dm, grids, ROOT / "out", tuple(args.methods.split(",")))
+    for case in cases:
+        r = run_case(case, T, steps, dm, grids, out_dir, tuple(methods))
         res["cases"][case] = r
         summary = {m: {"best": tr["best"], "vs_grid": tr["vs_grid"],
                        "forward_equivalents": tr["forward_equivalents"],
@@ -319,15 +332,12 @@ def main(argv=None):
                    for m, tr in r["tuners"].items()}  # fmt: skip
         print(json.dumps({"case": case, "grids": r["grids"], "cost": r["cost"],
                           "tuners": summary}, indent=1, default=float))  # fmt: skip
-    if not (args.quick or args.skip_horizon):
+    if not (quick or skip_horizon):
         res["horizon"] = horizon_scan()
         print(json.dumps({k: {kk: v[kk] for kk in ("best_gamma", "best_objective",
                                                   "first_diverged_gamma")}
                           for k, v in res["horizon"].items()}))  # fmt: skip
     res["load_after"] = os.getloadavg()
     res["seconds"] = time.perf_counter() - t0
-    Path(args.out).write_text(json.dumps(res, indent=1, default=float))
-
-
-if __name__ == "__main__":
-    main()
+    (out_dir / "tuning_study.json").write_text(json.dumps(res, indent=1, default=float))
+    return res
