@@ -41,37 +41,28 @@ doublet_half_period_s = 1.0
 pe_window_s = [1.0, {T}]
 delay_max_s = 0.3
 """
+TEMPLATE = """
+name = "tuning_{{case}}"
+{{common}}
+direct = true
+indirect = "{indirect}"
+[tune]
+steps = {{steps}}
+check_iterations = 6
+{{method}}
+[tune.parameters]
+gamma = {{{{bounds = [10.0, 3e4], coords = "log"{{start_gamma}}}}}}
+{second} = {{{{bounds = {box}, coords = "{coords}"{{start_2}}}}}}
+[tune.constraints]
+min_delay_margin_s = {{dm}}
+"""
+# the two cases: the direct law's (ln Gamma, mu) and the hybrid RLS law's (ln Gamma, ln R)
 CASES = {
-    "direct": """
-name = "tuning_direct"
-{common}
-direct = true
-indirect = "none"
-[tune]
-steps = {steps}
-check_iterations = 6
-{method}
-[tune.parameters]
-gamma = {{bounds = [10.0, 3e4], coords = "log"{start_gamma}}}
-mu = {{bounds = [0.0, 0.5], coords = "linear"{start_2}}}
-[tune.constraints]
-min_delay_margin_s = {dm}
-""",
-    "hybrid": """
-name = "tuning_hybrid"
-{common}
-direct = true
-indirect = "rls"
-[tune]
-steps = {steps}
-check_iterations = 6
-{method}
-[tune.parameters]
-gamma = {{bounds = [10.0, 3e4], coords = "log"{start_gamma}}}
-r = {{bounds = [0.1, 1e4], coords = "log"{start_2}}}
-[tune.constraints]
-min_delay_margin_s = {dm}
-""",
+    case: TEMPLATE.format(indirect=indirect, second=second, box=box, coords=coords)
+    for case, indirect, second, box, coords in (
+        ("direct", "none", "mu", "[0.0, 0.5]", "linear"),
+        ("hybrid", "rls", "r", "[0.1, 1e4]", "log"),
+    )
 }
 
 
@@ -102,7 +93,7 @@ def spec_text(case, T, steps, dm, method="sqp"):
     if starts is not None:
         a, b = starts[case]
         sg, s2 = f", start = {a}", f", start = {b}"
-    return CASES[case].format(common=common, steps=steps, dm=dm, method=block,
+    return CASES[case].format(case=case, common=common, steps=steps, dm=dm, method=block,
                               start_gamma=sg, start_2=s2)  # fmt: skip
 
 
