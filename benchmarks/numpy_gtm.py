@@ -668,6 +668,7 @@ def _run(
     failure_time = np.full(batch, np.inf)
     usage_peak = np.zeros(batch)
     barrier = np.zeros(batch)
+    excursion = np.zeros(batch + (2,))  # |alpha - alpha0|, |beta - beta0| peaks
     w0, w1 = m.pe_window
     Wsl, Psl = _SL["W"], _SL["Phi"]
 
@@ -737,6 +738,7 @@ def _run(
         failure_time = np.where(was_ok & ~now_ok, t + dt, failure_time)
         usage_peak = np.where(was_ok, np.maximum(usage_peak, usage), usage_peak)
         barrier = barrier + np.where(was_ok, dt * np.maximum(usage - BARRIER_START, 0.0) ** 2, 0.0)
+        excursion = _where(was_ok, np.maximum(excursion, np.abs(x1[..., 1:])), excursion)
 
         z = _where(now_ok, z_new, z)
         status = np.where(was_ok, code, status).astype(np.int32)
@@ -771,6 +773,8 @@ def _run(
         bound_usage_peak=usage_peak,
         bound_barrier=barrier,
         elevator_energy=energy_e,
+        alpha_excursion_peak=excursion[..., 0],
+        beta_excursion_peak=excursion[..., 1],
         W=z[..., Wsl].reshape(batch + (N_BASIS, 3)),
         Phi=z[..., Psl].reshape(batch + (N_THETA, 3)),
     )

@@ -13,6 +13,7 @@ read their names, symbols and validation rules from here.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from ._fields import ALTITUDE as ALTITUDE
@@ -24,6 +25,7 @@ from ._fields import POSITIVE as POSITIVE
 from ._fields import Field as Field
 from ._fields import Vector as Vector
 from .laws.registry import LAW_FIELDS
+from .metrics.history import HISTORY as _HISTORY
 from .metrics.registry import METRICS as OBSERVED
 
 # 0 is the undamaged aircraft, 1..6 NASA's damage cases (hafc_jax/data/gtm_t2/README.md).
@@ -40,6 +42,9 @@ STATUS_NAMES = {0: "ok", 1: "diverged", 2: "non-finite", 3: "trim failed"}
 # (units, long name), as the results files label their datasets (CF ``units``, ``long_name``;
 # "1": dimensionless)
 METRICS = {m.name: (m.units, m.long_name) for m in OBSERVED.values()}
+# every history output (closed_loop.History's fields, hafc_jax/metrics/history.py): (units, long
+# name), as the results files label their history_* datasets
+HISTORY_OUTPUTS = {o.name: (o.units, o.long_name) for o in _HISTORY}
 
 
 def _axes(stem, group, rule, unit, symbol, label, default) -> list[Field]:
@@ -185,7 +190,7 @@ def field_of(name: str) -> Field:
     if name in AXIS_GROUPS:
         f = FIELDS[AXIS_GROUPS[name][0]]
         label = f.label.removesuffix(" (p axis)")
-        return Field(name, f.group, f.rule, f.unit, f.symbol.removesuffix("_p"), label)
+        return dataclasses.replace(f, name=name, symbol=f.symbol.removesuffix("_p"), label=label)
     raise KeyError(name)
 
 

@@ -53,6 +53,8 @@ PER_AXIS, NO_YAW = 4, 5
 
 
 def _assert_same(port: dict, traj, index=None):
+    # the port computes every metric the engine reports (a new metric needs its port line)
+    assert set(traj.metrics._fields) <= set(port), set(traj.metrics._fields) - set(port)
     for name, v in port.items():
         if name in ("W", "Phi"):
             ref = getattr(traj.final, name)

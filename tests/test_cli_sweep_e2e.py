@@ -116,10 +116,10 @@ def test_paper_runs_specs_and_draws_their_figures(swept, capsys, tmp_path):
     assert "0 run, 3 already done" in capsys.readouterr().out
 
 
-def test_every_metric_is_a_dataset_labelled_by_its_observer(swept):
+def test_every_metric_and_history_output_is_a_dataset_labelled_by_its_declaration(swept):
     # issue 17 item 4: the writer takes units and long names from the observers' declarations
     from hafc_jax.closed_loop import Metrics
-    from hafc_jax.metrics import METRICS
+    from hafc_jax.metrics import HISTORY, METRICS
 
     _, _, out = swept
     with h5py.File(out, "r") as f:
@@ -127,3 +127,6 @@ def test_every_metric_is_a_dataset_labelled_by_its_observer(swept):
             assert f[name].attrs["units"] == METRICS[name].units, name
             assert f[name].attrs["long_name"] == METRICS[name].long_name, name
             assert f[name].shape == ((3, 3) if METRICS[name].per_axis else (3,)), name
+        for o in HISTORY:  # and the history's outputs from theirs
+            ds = f["time" if o.name == "t" else "history_" + o.name]  # t: the coordinate
+            assert (ds.attrs["units"], ds.attrs["long_name"]) == (o.units, o.long_name), o.name

@@ -18,6 +18,35 @@ from hafc_jax.docs_config import rows
 ROOT = Path(__file__).resolve().parents[1] / "hafc_jax"
 
 
+DEG = math.pi / 180.0
+# The defaults as the hand-written SimConfig stated them before item 5 (docs/config.md at
+# b41886d): an independent record, so a typo in a declaration's default fails here
+DOCUMENTED = {
+    "eas_kt": 90.0, "altitude_ft": 300.0, "damage_case": 4, "damage_onset_s": 0.0,
+    "direct_basis_gain": 0.3, "kp": (3.0, 3.0, 3.0), "ki": (3.0, 3.0, 3.0),
+    "ref_a": (2.0, 2.0, 2.0), "inversion_floor": 1e-5, "doublet_start_s": 1.0,
+    "doublet_half_period_s": 2.0, "doublet_amplitude": 0.05,
+    "multisine_amplitude": (0.05, 0.05, 0.05), "multisine_freqs_hz": (0.1, 0.23, 0.41, 0.67),
+    "multisine_start_s": 0.5, "actuator_tau_s": 0.025,
+    "position_limit": (20 * DEG, 30 * DEG, 30 * DEG), "rate_limit": (150 * DEG,) * 3,
+    "accel_filter_tau_s": 0.02, "bound_rate": 5.0, "bound_angle": 0.7,
+    "bound_speed_fraction": 0.5, "bound_weight": 1e6, "hf_cutoff_factor": 5.0,
+    "pe_window_s": (0.0, math.inf), "gamma": (0.0, 0.0, 0.0), "mu": (0.0, 0.0, 0.0),
+    "lam": (0.0, 0.0, 0.0), "eta": (0.0, 0.0, 0.0), "r": 0.0, "sigma": 0.0, "nu": 0.0,
+    "delay_s": 0.0, "gyro_noise_std": 0.0, "turbulence_w20_kt": 0.0, "seed": 0,
+}  # fmt: skip
+
+
+def test_the_declared_defaults_are_the_documented_ones():
+    declared = {names.GROUP_OF.get(f.name, f.name) for f in names.RUN_FIELDS} | {
+        v.name for v in names.VECTORS
+    }
+    assert declared == set(DOCUMENTED)  # a new key needs its row here
+    cfg = SimConfig()
+    for key, value in DOCUMENTED.items():
+        assert getattr(cfg, key) == value, key
+
+
 def test_the_config_keys_and_defaults_are_the_declarations():
     cfg = SimConfig()
     for f in names.RUN_FIELDS:

@@ -26,7 +26,7 @@ from test_sweep_fake import (
 )
 
 from hafc_jax.io import ResultsFileError, SweepWriter
-from hafc_jax.sweep import Engine, SpecError, loads_spec, run_sweep
+from hafc_jax.sweep import Engine, Options, SpecError, loads_spec, run_sweep
 from hafc_jax.sweep.chunking import auto_batch_size, pad_indices
 
 SPEC = """
@@ -168,6 +168,21 @@ def test_resume_by_an_engine_with_other_metrics_is_refused_before_writing(tmp_pa
     for k in before:
         if k != "attrs":
             np.testing.assert_array_equal(after[k], before[k], err_msg=k)
+    assert after["attrs"].keys() == before["attrs"].keys()
+    for k, v in before["attrs"].items():
+        assert np.array_equal(after["attrs"][k], v), k
+    # an engine that names its metrics (the closed loop's) is refused before anything runs
+    calls = []
+
+    def counting(config, params):
+        calls.append(1)
+        return _wider_simulate(config, params)
+
+    names = ("ise", "hf_fraction", "status", "saturated", "extra")
+    engine = Engine(FakeConfig(), fake_default_params(), counting, metric_names=names)
+    with pytest.raises(ResultsFileError, match="new metrics extra\\): nothing was changed"):
+        run_sweep(loads_spec(SPEC), path, engine, Options(resume=True, progress=False))
+    assert calls == []
     run(path, resume=True)  # the engine that started it finishes it, as if never refused
     assert_same_file(tmp_path / "ref.h5", path)
 

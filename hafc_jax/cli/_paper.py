@@ -129,12 +129,12 @@ def _sweep_and_figures(path: Path, sets: dict, res_dir: Path, out_dir: Path, opt
     from hafc_jax.plotting import OutputPathError, save
     from hafc_jax.plotting.sweep_figures import FigureError, figure
     from hafc_jax.sweep import Engine, load_spec, run_sweep
-    from hafc_jax.sweep.backend import closed_loop_backend, prepare
+    from hafc_jax.sweep.backend import closed_loop_backend, metric_names, prepare
 
     spec = load_spec(path).with_overrides(sets)
     h5 = res_dir / f"{path.stem}.h5"
     config, params, sim, base = closed_loop_backend(spec, path)
-    engine = Engine(config, params, sim, prepare=prepare(config))
+    engine = Engine(config, params, sim, prepare=prepare(config), metric_names=metric_names(spec))
     options = replace(options, extra_attrs={"config_path": str(base)})
     report = run_sweep(spec, h5, engine, options)
     print(f"{h5}: {report.n_run} run, {report.n_already_done} already done")

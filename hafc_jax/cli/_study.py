@@ -167,7 +167,9 @@ def _add_tuning(sub) -> None:
         "Lagrangian) against 32 x 32 and 48 x 48 grids for the direct law (Gamma, mu) and the "
         "hybrid RLS law (Gamma, R) on the damaged GTM under a predicted delay margin, with their "
         "costs in forward runs measured in the same process (hafc_jax.studies.tuning; about 11 "
-        "min on 2 cores; --quick: an 8 x 8 grid, 8 s runs, 5 steps).",
+        "min on 2 cores; --quick: an 8 x 8 grid, 8 s runs, 5 steps). The forward batches are "
+        "split over the JAX devices, which changes the measured costs: HAFC_JAX_DEVICES=1 for "
+        "the documented one-device numbers.",
     )
     tn.add_argument("--quick", action="store_true", help="a smoke run")
     tn.add_argument("--horizon", type=float, default=10.0, help="run length, s")
@@ -178,6 +180,7 @@ def _add_tuning(sub) -> None:
     tn.add_argument("--methods", default="sqp,sqp1,al", help="tuners: sqp, sqp1, al")
     tn.add_argument("--skip-horizon", action="store_true", help="no 10 s / 20 s Gamma scan")
     tn.add_argument("--out", default="out/study", help="where tuning_study.json and figures go")
+    tn.add_argument("--tunes", default="out", help="where the tuners' .tune.h5 files go")
     tn.set_defaults(func=run_tuning)
 
 
@@ -323,6 +326,6 @@ def run_tuning(args) -> int:
     _check_out(args.out)
     tuning.run_study(args.out, quick=args.quick, horizon=args.horizon, steps=args.steps,
                      grids=grids, dm=args.dm, cases=cases, methods=methods,
-                     skip_horizon=args.skip_horizon)  # fmt: skip
+                     skip_horizon=args.skip_horizon, tunes_dir=args.tunes)  # fmt: skip
     print(f"wrote {Path(args.out) / 'tuning_study.json'}")
     return 0

@@ -267,13 +267,19 @@ def _engine(args, spec):
     be built is one line)."""
     from hafc_jax.cli.errors import UserError
     from hafc_jax.sweep import Engine
-    from hafc_jax.sweep.backend import closed_loop_backend, prepare
+    from hafc_jax.sweep.backend import closed_loop_backend, metric_names, prepare
 
     try:
         config, params, sim, base = closed_loop_backend(spec, args.spec)
     except (OverflowError, ArithmeticError) as exc:  # e.g. a horizon of inf steps
         raise UserError(f"config: {' '.join(str(exc).split())}") from None
-    engine = Engine(config=config, base_params=params, simulate_batch=sim, prepare=prepare(config))
+    engine = Engine(
+        config=config,
+        base_params=params,
+        simulate_batch=sim,
+        prepare=prepare(config),
+        metric_names=metric_names(spec),
+    )
     return engine, base
 
 

@@ -9,7 +9,7 @@ from typing import NamedTuple
 from jax import Array
 
 from .. import parameters as _names
-from ..metrics import METRICS, OBSERVERS, End, Stage, Step
+from ..metrics import HISTORY, METRICS, OBSERVERS, End, Sample, Stage, Step
 
 STATUS_OK = 0
 STATUS_DIVERGED = 1
@@ -26,18 +26,17 @@ Metrics.__doc__ = "Per-run metrics: " + ", ".join(
 )
 
 
-class History(NamedTuple):
-    """Decimated time series (every ``save_every`` steps)."""
+# Decimated time series (every ``save_every`` steps), one field per declared output
+# (hafc_jax/metrics/history.py, in order): generated, as Metrics
+History = NamedTuple("History", [(o.name, Array) for o in HISTORY])
+History.__doc__ = "Decimated time series (every save_every steps): " + ", ".join(
+    f"{o.name} [{o.units}]" for o in HISTORY
+)
 
-    t: Array  # (T,)
-    omega: Array  # (T, 3)
-    omega_ref: Array  # (T, 3)
-    x: Array  # (T, 3) inversion trim-state deviations [V - V0, alpha - alpha0, beta - beta0]
-    surfaces: Array  # (T, 3) actual positions, rad
-    command: Array  # (T, 3) pilot command r
-    weights_direct_selected: Array  # (T, 2): W_{q,q}, W_{q,delta_e}
-    weights_indirect_selected: Array  # (T, 2): Phi entries of dA1_hat[q,q], dB_hat[q,delta_e]
-    u_direct: Array  # (T, 3) direct adaptive signal u_d = W_d^T beta_d (Eq. (14)), rad/s^2
+
+def history_sample(sample: Sample) -> History:
+    """One sample of every history output at a step time."""
+    return History(*(o.sample(sample) for o in HISTORY))
 
 
 class FinalWeights(NamedTuple):

@@ -20,7 +20,7 @@ from jax import Array
 from .. import control
 from ..cache.programs import DiskProgram
 from ..control import fixed_order_sum, safe_norm
-from ..metrics import Step
+from ..metrics import Sample, Step
 from . import _controller as controller
 from . import _laws as laws
 from ._config import ConfigError, SimConfig
@@ -32,9 +32,9 @@ from ._metrics import (
     STATUS_NONFINITE,
     STATUS_TRIM_FAILED,
     FinalWeights,
-    History,
     Trajectory,
     finalize,
+    history_sample,
     init_accumulators,
     observe,
 )
@@ -151,17 +151,6 @@ def _guarded(s: Structure, plant, params: Params, old, new):
     return z_next, buf_next, status_next, was_ok, now_ok
 
 
-def _history(t, s1: Signals, W, Phi, wd_i, ph_i) -> History:
-    """One sample of the history: the step's signals and the selected weights."""
-    return History(
-        t=t, omega=s1.omega, omega_ref=s1.omega_m, x=s1.x, surfaces=s1.applied,
-        command=s1.command,
-        weights_direct_selected=jnp.stack([W[wd_i[0]], W[wd_i[1]]]),
-        weights_indirect_selected=jnp.stack([Phi[ph_i[0]], Phi[ph_i[1]]]),
-        u_direct=s1.u_d,
-    )  # fmt: skip
-
-
 def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -> Trajectory:
     """The whole simulation of one run (pure; jit/vmap/grad it, or use the cached wrappers).
 
@@ -214,7 +203,9 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
                 dt=dt,
             ),
         )
-        return (z_next, buf_next, status_next, acc_next), _history(t, s1, W, Phi, wd_i, ph_i)
+        return (z_next, buf_next, status_next, acc_next), history_sample(
+            Sample(t, s1, W, Phi, (wd_i, ph_i))
+        )
 
     if s.checkpoint:
         step = jax.checkpoint(step)

@@ -21,7 +21,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..parameters import AXIS_GROUPS, FIELDS, GROUP_OF, METRICS
+from ..parameters import AXIS_GROUPS, FIELDS, GROUP_OF, HISTORY_OUTPUTS, METRICS
 from .lock import LockedError, WriterLock, live_writer, read_holder
 from .superblock import SuperblockError, clear_status_flags, read_superblock
 
@@ -49,8 +49,6 @@ _KNOWN_COMPONENT_DIMS = {
     "weights_direct_selected": ("weight_direct",),
     "weights_indirect_selected": ("weight_indirect",),
 }
-_UNITS = {"omega": "rad/s", "omega_ref": "rad/s", "surfaces": "rad", "t": "s"}
-
 # Rows per HDF5 chunk: about 1 MiB of data, at most this many rows.
 _CHUNK_BYTES = 1024**2
 _MAX_CHUNK_ROWS = 4096
@@ -267,7 +265,7 @@ def _create_scales(f: h5py.File, layout: Layout) -> dict:
             scales[d] = _scale(f, d, np.arange(size, dtype=np.int64))
     if layout.n_time is not None:
         t = _scale(f, "time", np.full(layout.n_time, np.nan))
-        t.attrs["units"] = "s"
+        t.attrs["units"], t.attrs["long_name"] = HISTORY_OUTPUTS[TIME_FIELD]  # the history's t
         scales["time"] = t
     for dim, _, _ in layout.grid_dims:
         ds = f.create_dataset(
@@ -308,9 +306,6 @@ def _create_field(f, layout: Layout, fl: FieldLayout, scales: dict, attrs, batch
     )
     for i, d in enumerate(("combination",) + fl.dims):
         ds.dims[i].attach_scale(scales[d])
-    base = fl.name.removeprefix(HISTORY_PREFIX)
-    if base in _UNITS and fl.name.startswith(HISTORY_PREFIX):
-        ds.attrs["units"] = _UNITS[base]
     _label(ds, fl.name)
     _gradient_attrs(ds, fl.name, attrs)
     if layout.preallocate:
@@ -324,11 +319,15 @@ GRADIENT_PREFIX = "dobjective_dln_"
 
 
 def _label(ds, name: str) -> None:
-    """``units`` and ``long_name`` of a metric (``parameters.METRICS``) or a run parameter's
-    column (``param_<field>``: the registry's unit and label) where the registry has them."""
+    """``units`` and ``long_name`` of a metric (``parameters.METRICS``), a history output
+    (``parameters.HISTORY_OUTPUTS``) or a run parameter's column (``param_<field>``: the
+    registry's unit and label) where the registry has them."""
     field = FIELDS.get(name.removeprefix(PARAM_PREFIX)) if name.startswith(PARAM_PREFIX) else None
+    output = name.removeprefix(HISTORY_PREFIX) if name.startswith(HISTORY_PREFIX) else None
     if name in METRICS:
         ds.attrs["units"], ds.attrs["long_name"] = METRICS[name]
+    elif output in HISTORY_OUTPUTS:
+        ds.attrs["units"], ds.attrs["long_name"] = HISTORY_OUTPUTS[output]
     elif field is not None:
         if field.unit:  # the registry leaves it empty where no unit is stated (the rates)
             ds.attrs["units"] = field.unit
@@ -491,21 +490,26 @@ class SweepWriter:
         f.flush()
 
     def _check_outputs(self, metrics: Mapping[str, np.ndarray]) -> None:
+        self.check_metric_names(list(metrics), "nothing of this chunk was written")
+
+    def check_metric_names(self, names: list[str], done: str = "nothing was changed") -> None:
+        """Refuse (one line) an engine whose metrics are not the file's (``metric_names``)."""
         stored = [str(m) for m in np.atleast_1d(self._f.attrs["metric_names"]) if m]
-        if list(metrics) != stored:
-            new = [m for m in metrics if m not in stored]
-            gone = [m for m in stored if m not in metrics]
-            what = "; ".join(
-                s for s in (f"new metrics {', '.join(new)}" if new else "",
-                            f"metrics no longer computed {', '.join(gone)}" if gone else "",
-                            "the same metrics in another order" if not (new or gone) else "")
-                if s
-            )  # fmt: skip
-            raise ResultsFileError(
-                f"{self._f.filename} was written by an engine with other outputs ({what}): "
-                "nothing of this chunk was written; resume it with the version of hafc-jax that "
-                "started it, or start a new file (another -o, or --overwrite)"
-            )
+        if list(names) == stored:
+            return
+        new = [m for m in names if m not in stored]
+        gone = [m for m in stored if m not in names]
+        what = "; ".join(
+            s for s in (f"new metrics {', '.join(new)}" if new else "",
+                        f"metrics no longer computed {', '.join(gone)}" if gone else "",
+                        "the same metrics in another order" if not (new or gone) else "")
+            if s
+        )  # fmt: skip
+        raise ResultsFileError(
+            f"{self._f.filename} was written by an engine with other outputs ({what}): {done}; "
+            "resume it with the version of hafc-jax that started it, or start a new file "
+            "(another -o, or --overwrite)"
+        )
 
     def close(self) -> None:
         try:

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .._lazy import lazy
 from ._base import Coupling, Law
-from ._lazy import lazy
 
 _direct = lazy("hafc_jax.control._direct")
 _transition = lazy("hafc_jax.analysis.transition")

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .._lazy import control, lazy
 from ._base import Coupling, Law
-from ._lazy import control, lazy
 
 _ilyap = lazy("hafc_jax.control._indirect_lyapunov")
 _transition = lazy("hafc_jax.analysis.transition")

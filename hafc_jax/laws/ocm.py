@@ -22,8 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .._fields import NONNEGATIVE, Field
+from .._lazy import control, jnp, lazy
 from ._base import Coupling, Law
-from ._lazy import control, jnp, lazy
 
 _direct = lazy("hafc_jax.control._direct")
 

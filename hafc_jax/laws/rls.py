@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .._lazy import control, jnp, lazy
 from ._base import Coupling, Law
-from ._lazy import control, jnp, lazy
 
 _rls = lazy("hafc_jax.control._rls")
 _transition = lazy("hafc_jax.analysis.transition")

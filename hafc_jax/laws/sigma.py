@@ -14,8 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .._fields import NONNEGATIVE, Field
+from .._lazy import jnp, lazy
 from ._base import Coupling, Law
-from ._lazy import jnp, lazy
 
 _direct = lazy("hafc_jax.control._direct")
 

@@ -17,10 +17,10 @@ measured cost in forward runs") -- a gradient point as its seconds over those of
 at the same batch, every forward run as one. Also the horizon dependence of the unconstrained
 optimum (item 6): Gamma scans at 10 s and 20 s.
 
-``hafc study tuning [--quick] [--out DIR]`` writes DIR/tuning_study.json, DIR/tuning_{direct,
-hybrid}.png (the first method's paths) and DIR/tuning_{direct,hybrid}_{sqp,sqp1,al}.tune.h5
-(with the finest grid as the objective map). It was ``benchmarks/tuning_study.py`` until
-2026-12-25 (issue 17 item 8: a study, not a benchmark).
+``hafc study tuning [--quick] [--out DIR] [--tunes T]`` writes DIR/tuning_study.json,
+DIR/tuning_{direct,hybrid}.png (the first method's paths) and T/tuning_{direct,hybrid}_{sqp,sqp1,
+al}.tune.h5 (with the finest grid as the objective map; T defaults to out/). It was
+``benchmarks/tuning_study.py`` until 2026-12-25 (issue 17 item 8: a study, not a benchmark).
 """
 
 from __future__ import annotations
@@ -241,9 +241,10 @@ def _account(tr: dict, cost: dict, grids: dict) -> None:
         }  # fmt: skip
 
 
-def run_case(case, T, steps, dm, grids, out_dir: Path, methods=("sqp", "sqp1", "al")) -> dict:
+def run_case(case, T, steps, dm, grids, dirs: tuple[Path, Path], methods=("sqp", "sqp1", "al")):
     """One case (direct or hybrid): the grids, the tuners, their costs; the first method's
-    figure and every tuner's file in ``out_dir``."""
+    figure in ``dirs[0]``, every tuner's file in ``dirs[1]``."""
+    fig_dir, tunes_dir = dirs
     from hafc_jax.io.tune_store import read_tune
     from hafc_jax.plotting import save
     from hafc_jax.plotting.tuning import tune_figure
@@ -257,13 +258,14 @@ def run_case(case, T, steps, dm, grids, out_dir: Path, methods=("sqp", "sqp1", "
     finest = max(grids)
     g_fine = out["grids"][str(finest)]
     g_fine["check"] = check(spec0, g_fine["best_feasible"]["params"])
-    out_dir.mkdir(parents=True, exist_ok=True)
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    tunes_dir.mkdir(parents=True, exist_ok=True)
     for m in methods:
-        path = out_dir / f"tuning_{case}_{m}.tune.h5"
+        path = tunes_dir / f"tuning_{case}_{m}.tune.h5"
         out["tuners"][m] = _tuner(specs[m], path, maps[finest])
         if m == methods[0]:
             title = f"{case}: {m} tuner vs {finest}x{finest} grid, T = {T:g} s"
-            save(tune_figure(read_tune(path), title), out_dir / f"tuning_{case}.png")
+            save(tune_figure(read_tune(path), title), fig_dir / f"tuning_{case}.png")
     scan_sizes = [specs[m].tune.scan ** 2 for m in methods if specs[m].tune.scan] + [1]
     costs = {n: measured_costs(spec0, n, scan_sizes)
              for n in sorted({tr["starts"] for tr in out["tuners"].values()})}  # fmt: skip
@@ -295,26 +297,24 @@ def horizon_scan(n=48):
     return out
 
 
-def run_study(
-    out_dir,
-    quick=False,
-    horizon=10.0,
-    steps=25,
-    grids=(32, 48),
-    dm=0.05,
-    cases=("direct", "hybrid"),
-    methods=("sqp", "sqp1", "al"),
-    skip_horizon=False,
-):
+def run_study(out_dir, quick=False, horizon=10.0, steps=25, grids=(32, 48), dm=0.05,
+              cases=("direct", "hybrid"), methods=("sqp", "sqp1", "al"), skip_horizon=False,
+              tunes_dir=None):  # fmt: skip
     """The whole study (``quick``: an 8 x 8 grid, 8 s, 5 steps: a check); writes
-    ``out_dir/tuning_study.json`` and returns its contents."""
+    ``out_dir/tuning_study.json`` and the figures there, the tuners' files in ``tunes_dir``
+    (default ``out_dir``), and returns the JSON's contents. The JSON records the number of JAX
+    devices: the forward batches are split over them, which changes the measured costs (the
+    documented run had one: ``HAFC_JAX_DEVICES=1``)."""
+    import jax
+
     out_dir = Path(out_dir)
+    tunes_dir = out_dir if tunes_dir is None else Path(tunes_dir)
     T, steps = (8.0, 5) if quick else (horizon, steps)  # verify needs >= 7.5 s
     grids = [8] if quick else list(grids)
-    res = {"load_before": os.getloadavg(), "cases": {}}
+    res = {"load_before": os.getloadavg(), "devices": len(jax.devices()), "cases": {}}
     t0 = time.perf_counter()
     for case in cases:
-        r = run_case(case, T, steps, dm, grids, out_dir, tuple(methods))
+        r = run_case(case, T, steps, dm, grids, (out_dir, tunes_dir), tuple(methods))
         res["cases"][case] = r
         summary = {m: {"best": tr["best"], "vs_grid": tr["vs_grid"],
                        "forward_equivalents": tr["forward_equivalents"],

@@ -44,6 +44,17 @@ def closed_loop_backend(spec: SweepSpec, spec_path: str | Path | None = None):
     return config, params, sim, base
 
 
+def metric_names(spec: SweepSpec) -> tuple[str, ...] | None:
+    """The closed loop's metrics (``Engine.metric_names``: a resumed file of others is refused
+    before anything runs); None where ``[output] gradients`` adds its own (checked at the first
+    chunk instead)."""
+    if spec.output.gradients:
+        return None
+    from hafc_jax.closed_loop import Metrics
+
+    return tuple(Metrics._fields)
+
+
 def prepare(config):
     """A callable that trims and linearises the config's condition once, eagerly (the closed
     loop caches it), so that the runner's shape probe does not trace the trim, and refuses a

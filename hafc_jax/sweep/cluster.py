@@ -96,6 +96,8 @@ def require_dask():
 NUMERIC_PARTS = (
     "__init__.py",
     "parameters.py",
+    "_fields.py",
+    "_lazy.py",
     "aircraft",
     "plant",
     "control",

@@ -38,12 +38,16 @@ class Engine:
     """What computes a sweep's rows. ``simulate_batch(config, params)`` -> Trajectory(metrics,
     history) with a leading batch axis on every leaf (docs/design.md); it should be jitted, as
     it is called once per chunk. ``prepare()``, if given, runs once before anything is traced or
-    simulated (and not at all when a resumed file is already complete)."""
+    simulated (and not at all when a resumed file is already complete). ``metric_names``, if
+    given, are checked against a resumed file's before anything runs."""
 
     config: Any
     base_params: Any
     simulate_batch: Callable
     prepare: Callable[[], object] | None = None
+    # the metrics' names where known without a run (the closed loop's Metrics fields): a
+    # resumed file of other metrics is then refused before anything is computed
+    metric_names: tuple[str, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -172,6 +176,8 @@ def open_results(plan: Plan) -> Opened:
             plan.out_path, plan.digest, lambda a: spec_difference(plan.spec, plan.config_json, a)
         )
         try:
+            if plan.engine.metric_names is not None:
+                writer.check_metric_names(list(plan.engine.metric_names))
             stored = int(np.asarray(read_attr(plan.out_path, "batch_size")))
             batch_size = min(plan.batch_size or stored, plan.grid.size)
             if batch_size < 1:
