@@ -53,7 +53,8 @@ def section_keys() -> dict[str, tuple[str, ...]]:
 
 # Keys that are not run parameters: (unit, what it is, allowed values beyond the type).
 OTHER = {
-    "plant": ("", "truth model: the nonlinear GTM T2 or the linear rate plant of Eq. (1)", ""),
+    "plant": ("", "truth model, a plant of hafc_jax.plant.PLANTS (docs/controller.md, "
+              "\"Plants\"): the linear rate plant of Eq. (1), the nonlinear GTM T2, ...", ""),
     "linear_model": ("", "source of the linear plant: the GTM's own linearisation at the "
                      "condition, or NASA's quoted nominal model with synthetic damage", ""),
     "inversion_model": ("", "model the dynamic inversion uses: the nominal one, or the true "

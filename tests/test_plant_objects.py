@@ -16,10 +16,10 @@ from hafc_jax.closed_loop._structure import structure
 from hafc_jax.plant import PLANTS, GTMPlant, LinearPlant
 
 ROOT = Path(__file__).resolve().parents[1] / "hafc_jax"
-# the config validates keys that need one plant (inversion_model = 'true', Dryden turbulence,
-# the auto indirect basis) and the structure carries the config's words: the only two modules of
-# closed_loop/ that may name a plant
-NAMING = {"_config.py", "_structure.py"}
+# the structure carries the config's words (plant, linear_model): the one module of closed_loop/
+# that may name a plant (the config's checks read the plants' traits: exact_model, gusts,
+# indirect_basis)
+NAMING = {"_structure.py"}
 
 
 def _plant_names_in(source: str, name: str) -> list[str]:
@@ -43,6 +43,19 @@ def test_no_module_of_the_closed_loop_branches_on_the_plant():
         for hit in _plant_names_in(p.read_text(), p.name)
     ]
     assert found == []
+
+
+def test_the_config_reads_the_plants_traits_not_their_names(monkeypatch):
+    # a plant's traits decide what the config allows: flip them and the checks follow
+    monkeypatch.setattr(GTMPlant, "exact_model", True)
+    monkeypatch.setattr(GTMPlant, "indirect_basis", "reduced")
+    cfg = load_config(None, {"plant": "gtm", "inversion_model": "true"}, parse_strings=False)
+    assert cfg.basis == "reduced"
+    monkeypatch.setattr(LinearPlant, "gusts", True)
+    load_config(None, {"plant": "linear", "turbulence": "dryden"}, parse_strings=False)
+    monkeypatch.undo()
+    with pytest.raises(ValueError, match="inversion_model = 'true' needs plant = 'linear'"):
+        load_config(None, {"plant": "gtm", "inversion_model": "true"}, parse_strings=False)
 
 
 def test_the_scanner_sees_a_branch():

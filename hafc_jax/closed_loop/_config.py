@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, mo
 from .. import parameters as names
 from .._textfile import loads_toml, read_text
 from ..laws import LAWS
+from ..plant import PLANTS
 
 Vec3 = tuple[float, float, float]
 DEG = math.pi / 180.0
@@ -35,6 +36,14 @@ class ConfigError(ValueError):
 _CONFIG_RUN_KEYS = frozenset(
     f for f in names.RUN_FIELD_NAMES if not any(f in g for g in names.AXIS_GROUPS.values())
 )
+
+
+PlantName = Literal[tuple(PLANTS)]  # the config's plant: a key of plant.PLANTS
+
+
+def _plants_with(trait: str) -> str:
+    """The plants with ``trait``, for a message: 'linear' (or 'a' or 'b')."""
+    return " or ".join(f"'{n}'" for n, cls in PLANTS.items() if getattr(cls, trait))
 
 
 def _declared_keys() -> tuple[dict[str, str], dict[str, Any]]:
@@ -64,7 +73,7 @@ class SimConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", ser_json_inf_nan="strings")
 
     # plant
-    plant: Literal["linear", "gtm"] = "linear"
+    plant: PlantName = "linear"  # a name of plant.PLANTS
     linear_model: Literal["gtm", "nasa_synthetic"] = "gtm"  # source of the linear plant
     inversion_model: Literal["nominal", "true"] = "nominal"  # 'true': linear plant only (tests)
     # integration
@@ -184,10 +193,16 @@ class SimConfig(BaseModel):
 
     @model_validator(mode="after")
     def _consistent(self) -> SimConfig:
-        if self.inversion_model == "true" and self.plant != "linear":
-            raise ValueError("inversion_model = 'true' needs plant = 'linear'")
-        if self.turbulence == "dryden" and self.plant != "gtm":
-            raise ValueError("turbulence = 'dryden' needs plant = 'gtm' (gusts act on its aero)")
+        plant = PLANTS[self.plant]  # what it allows: its traits (plant/base.py), not its name
+        if self.inversion_model == "true" and not plant.exact_model:
+            raise ValueError(
+                f"inversion_model = 'true' needs plant = {_plants_with('exact_model')}"
+            )
+        if self.turbulence == "dryden" and not plant.gusts:
+            raise ValueError(
+                f"turbulence = 'dryden' needs plant = {_plants_with('gusts')} (gusts act on its"
+                " aero)"
+            )
         lo, hi = names.TURBULENCE_ALTITUDE_FT
         if self.turbulence == "dryden" and not lo <= self.altitude_ft <= hi:
             raise ValueError(
@@ -249,7 +264,7 @@ class SimConfig(BaseModel):
     def basis(self) -> str:
         if self.indirect_basis != "auto":
             return self.indirect_basis
-        return "reduced" if self.plant == "linear" else "gtm"
+        return PLANTS[self.plant].indirect_basis
 
     @property
     def delay_buffer_len(self) -> int:

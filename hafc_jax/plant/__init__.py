@@ -9,4 +9,4 @@ from .base import Plant as Plant
 from .gtm import GTMPlant as GTMPlant
 from .linear import LinearPlant as LinearPlant
 
-PLANTS = {"gtm": GTMPlant, "linear": LinearPlant}
+PLANTS = {"linear": LinearPlant, "gtm": GTMPlant}

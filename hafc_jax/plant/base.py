@@ -33,7 +33,12 @@ class Measurement(NamedTuple):
 
 
 class Plant(Protocol):
-    """Pure-function plant. ``state`` is any pytree of arrays."""
+    """Pure-function plant. ``state`` is any pytree of arrays. Its class attributes say what a
+    config may ask of it (the config's checks read these, never the plant's name)."""
+
+    exact_model: bool  # has an exact (A1, A2, B) of its own: inversion_model = 'true' allowed
+    gusts: bool  # Dryden turbulence (turbulence = 'dryden') acts on it
+    indirect_basis: str  # the indirect basis indirect_basis = 'auto' means: 'reduced' or 'gtm'
 
     def init(self, plant_params: Any) -> Any: ...
 

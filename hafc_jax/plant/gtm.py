@@ -53,6 +53,10 @@ class GTMPlant:
 
     # the conditions it is trimmed at: the key of their memo (closed_loop._numbers)
     condition_kind: ClassVar[str] = "gtm"
+    # what a config may ask of it (closed_loop/_config.py reads these, never the plant's name)
+    exact_model: ClassVar[bool] = False  # an exact (A1, A2, B): inversion_model = 'true'
+    gusts: ClassVar[bool] = True  # Dryden turbulence acts on its aerodynamics
+    indirect_basis: ClassVar[str] = "gtm"  # what indirect_basis = 'auto' means for it
 
     @classmethod
     def of(cls, structure) -> GTMPlant:

@@ -15,7 +15,7 @@ linearisation (nominal and damaged) once it exists.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
@@ -196,6 +196,10 @@ class LinearPlant:
 
     model: str = "gtm"
     n_state = 8  # not a field (no annotation)
+    # what a config may ask of it (closed_loop/_config.py reads these, never the plant's name)
+    exact_model: ClassVar[bool] = True  # its own matrices: inversion_model = 'true' allowed
+    gusts: ClassVar[bool] = False  # no aerodynamics for Dryden turbulence to act on
+    indirect_basis: ClassVar[str] = "reduced"  # what indirect_basis = 'auto' means for it
 
     def __post_init__(self):
         if self.model not in LINEAR_MODELS:
