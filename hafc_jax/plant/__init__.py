@@ -6,7 +6,8 @@ that follows ``base.Plant`` and one line in ``PLANTS`` (docs/design.md).
 
 from .base import Measurement as Measurement
 from .base import Plant as Plant
+from .effectiveness import EffectivenessPlant as EffectivenessPlant
 from .gtm import GTMPlant as GTMPlant
 from .linear import LinearPlant as LinearPlant
 
-PLANTS = {"linear": LinearPlant, "gtm": GTMPlant}
+PLANTS = {"linear": LinearPlant, "gtm": GTMPlant, "effectiveness": EffectivenessPlant}
