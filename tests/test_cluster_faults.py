@@ -30,6 +30,7 @@ from test_cluster_sweep import (
     backend,  # noqa: F401  (fixtures)
     cluster_sweep,
     ref,  # noqa: F401
+    slow_block_starts,
     wait_idle,
 )
 from test_reliability_sigkill import assert_bitwise_equal
@@ -197,7 +198,12 @@ def test_two_workers_sigkilled_at_random_moments(tmp_path, long, cluster4):
     # the job is a task's result). The second any worker.
     targets = ("job", "any")
     plan = [(*kd, signal.SIGKILL, t) for kd, t in zip(draw(rng, 2), targets, strict=True)]
-    with Faults(cluster4, rng, plan) as faults:
+    # every block starts 1 s late (a test-only worker plugin): the blocks' rounds do not end
+    # together, so the count of written chunks stays at a round's end for a second before the
+    # next round's blocks run. Without it the second fault (drawn at chunk 8, the first round's
+    # end) found the sweep over in the CI run of 45b7f9e ("sweep ended before fault SIGKILL at
+    # chunk 8", the first fault sent 4 chunks late), as at 0.5 s and 6 s horizons before
+    with slow_block_starts(cluster4, 1.0), Faults(cluster4, rng, plan) as faults:
         report = cluster_sweep(long_spec, long_backend, out, cluster4)
     print("; ".join(faults.log))
     assert faults.error is None and len(faults.pids) == 2, (faults.error, faults.log)

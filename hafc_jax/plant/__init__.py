@@ -1,4 +1,5 @@
-"""Truth models the controller flies: the nonlinear GTM and the linear rate plant of eq. (1).
+"""Truth models the controller flies: the nonlinear GTM, the linear rate plant of eq. (1), and
+the linear GTM with a loss of control effectiveness (``effectiveness.py``).
 
 ``PLANTS`` names them (the config's ``plant`` key); a new plant is a module here with a class
 that follows ``base.Plant`` and one line in ``PLANTS`` (docs/design.md).
