@@ -490,7 +490,10 @@ class SweepWriter:
         f.flush()
 
     def _check_outputs(self, metrics: Mapping[str, np.ndarray]) -> None:
-        self.check_metric_names(list(metrics), "nothing of this chunk was written")
+        names = tuple(metrics)
+        if names != getattr(self, "_checked_names", None):  # read the file's names once
+            self.check_metric_names(list(names), "nothing of this chunk was written")
+            self._checked_names = names
 
     def check_metric_names(self, names: list[str], done: str = "nothing was changed") -> None:
         """Refuse (one line) an engine whose metrics are not the file's (``metric_names``)."""
