@@ -34,6 +34,7 @@ DOCUMENTED = {
     "pe_window_s": (0.0, math.inf), "gamma": (0.0, 0.0, 0.0), "mu": (0.0, 0.0, 0.0),
     "lam": (0.0, 0.0, 0.0), "eta": (0.0, 0.0, 0.0), "r": 0.0, "sigma": 0.0, "nu": 0.0,
     "delay_s": 0.0, "gyro_noise_std": 0.0, "turbulence_w20_kt": 0.0, "seed": 0,
+    "deadzone": 0.0,  # added with the dead-zone law (2026-12-25): 0, the direct law at mu = 0
 }  # fmt: skip
 
 
