@@ -79,3 +79,39 @@ def test_the_analysis_reads_the_laws_of_a_stored_config():
         == "direct"  # fmt: skip
     with pytest.raises(ValueError, match="exactly one of them"):
         config_law({**stored, "laws": ["direct", "lyapunov"]})
+
+
+def test_a_law_beyond_the_paper_is_named_only_in_its_file_and_its_registry_line():
+    """What "one file plus one registry line" means, for every law beyond the paper (the paper's
+    three also have their math in control/): no module of hafc_jax/ but the law's own file and
+    the registry imports it, names its class or its ``LAW`` or holds its name as a string;
+    studies/ may name it, as a config does (the law comparison says which laws it compares)."""
+    import ast
+    from pathlib import Path
+
+    from hafc_jax.laws import registry
+
+    root = Path(__file__).resolve().parents[1] / "hafc_jax"
+    beyond = [m for m in registry._MODULES if m not in ("direct", "lyapunov", "rls")]
+    assert {"sigma", "ocm", "deadzone"} <= set(beyond)
+    for m in beyond:
+        law = LAWS[registry.law(m).name]
+        own = root / "laws" / f"{m}.py"
+        names_ = {law.name, type(law).__name__}  # its config word and its class
+        for path in sorted(root.rglob("*.py")):
+            if path in (own, root / "laws" / "registry.py") or "studies" in path.parts:
+                continue
+            for node in ast.walk(ast.parse(path.read_text())):
+                named = set()
+                if isinstance(node, ast.ImportFrom):  # from .laws.m import ..., from .m import
+                    mods = [node.module or ""] + [f"{node.module}.{a.name}" for a in node.names]
+                    named = {
+                        x for x in mods if x.split(".")[-1] == m and "laws" in x + path.parent.name
+                    }
+                elif isinstance(node, ast.Import):
+                    named = {a.name for a in node.names if a.name == f"hafc_jax.laws.{m}"}
+                elif isinstance(node, ast.Name):  # its class (a variable may be `sigma`)
+                    named = {type(law).__name__} & {node.id}
+                elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+                    named = names_ & {node.value}  # `sc.sigma` (Dryden's) is an attribute
+                assert not named, (m, path.relative_to(root), node.lineno, named)
