@@ -10,12 +10,12 @@ Run by hand (not a test)::
 
 In one process, on configs/gtm_damaged_wing.toml with ``indirect = "rls"`` (direct law (15) with
 e-modification + the RLS indirect law (22)-(24) revising the inversion model, first-order
-actuators; benchmarks/numpy_gtm.py says what the port implements):
+actuators; tests/reference/numpy_port/gtm.py says what the port implements):
 
 1. The engine, ``hafc_jax.closed_loop.compiled_batch(config)`` for each batch size: lowered and
    compiled ahead of time (compile time reported on its own), then the median of ``--repeats``
    runs of the compiled function, each ended by ``block_until_ready``.
-2. NumPy vectorised (benchmarks/numpy_gtm.py: the same RK4 step on a leading batch axis, a
+2. NumPy vectorised (tests/reference/numpy_port/gtm.py: the same RK4 step on a leading batch axis, a
    Python loop over steps only): median of the same repeats (fewer where one run is long: the
    count is recorded).
 3. NumPy per-combination (the same code on one combination's arrays): the median of a few single
@@ -52,6 +52,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests" / "reference"))  # the NumPy port
 
 
 def _devices_from_argv(argv) -> None:
@@ -71,7 +72,7 @@ if __name__ == "__main__":
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-import numpy_gtm as ng  # noqa: E402
+import numpy_port as ng  # noqa: E402  (tests/reference/numpy_port, the GTM plant)
 
 import hafc_jax  # noqa: E402
 from hafc_jax.closed_loop import (  # noqa: E402

@@ -7,7 +7,7 @@ Run by hand (not a test)::
     python benchmarks/sweep_throughput.py --synthetic  # NASA model + synthetic damage: no trim
 
 In one process, on the linear rate plant of configs/linear_damaged_wing.toml (direct law (15)
-with e-modification, first-order actuators; benchmarks/numpy_baseline.py says what the port
+with e-modification, first-order actuators; tests/reference/numpy_port/linear.py says what the port
 implements):
 
 1. JAX ``simulate_batch`` for each batch size: lower + compile timed on its own (AOT), then the
@@ -44,10 +44,11 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT / "tests" / "reference"))  # the NumPy port
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-import numpy_baseline as nb  # noqa: E402
+import numpy_port as nb  # noqa: E402  (tests/reference/numpy_port, the linear plant)
 
 import hafc_jax  # noqa: E402
 from hafc_jax.closed_loop import (  # noqa: E402
@@ -136,7 +137,7 @@ def bench_batches(config, batches, repeats, single_runs) -> tuple[list[dict], di
     # NumPy per-combination: the cost of one run (the same for every batch size)
     p1 = jax.tree_util.tree_map(lambda a: a[0], batch_params(config, 1))
     t_single, single_times, single_out = _median_time(
-        lambda: nb.simulate_single(model, p1), single_runs
+        lambda: nb.simulate_single(config, model, p1), single_runs
     )
     rows, check = [], {}
     for n in batches:
@@ -155,7 +156,7 @@ def bench_batches(config, batches, repeats, single_runs) -> tuple[list[dict], di
         t_jax, jax_times, traj = _median_time(run_jax, repeats)
         with np.errstate(all="ignore"):  # frozen diverged runs may overflow in the trial step
             t_vec, vec_times, port = _median_time(
-                lambda params=params: nb.simulate_vectorised(model, params), repeats
+                lambda params=params: nb.simulate_vectorised(config, model, params), repeats
             )
         agree = _max_rel(port, traj)
         if n == 1:

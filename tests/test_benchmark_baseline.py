@@ -1,4 +1,5 @@
-"""The NumPy speed baseline (benchmarks/numpy_baseline.py) computes what the package computes:
+"""The NumPy port's linear plant (tests/reference/numpy_port/linear.py) computes what the package
+computes:
 its metrics and final weights equal hafc_jax.closed_loop.simulate / simulate_batch to ~1e-9
 relative on a short horizon, so the benchmark's speed ratio compares like with like.
 
@@ -6,7 +7,6 @@ configs/linear_damaged_wing.toml with linear_model = "nasa_synthetic" (no GTM tr
 stays fast); benchmarks/sweep_throughput.py repeats the check on the GTM-linearised matrices.
 """
 
-import importlib.util
 import sys
 from pathlib import Path
 
@@ -22,12 +22,9 @@ from hafc_jax.closed_loop import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location(
-    "numpy_baseline", ROOT / "benchmarks" / "numpy_baseline.py"
-)
-nb = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault("numpy_baseline", nb)  # dataclasses look their module up
-_spec.loader.exec_module(nb)
+sys.path.insert(0, str(ROOT / "tests" / "reference"))
+import numpy_port as nb  # noqa: E402  (one port, its plant switched by the config)
+from numpy_port import linear as nb_linear  # noqa: E402
 
 CFG = load_config(
     ROOT / "configs" / "linear_damaged_wing.toml",
@@ -55,7 +52,7 @@ def model():
 
 def test_single_run_equals_simulate(model):
     p = default_params(CFG, gamma=1e3, mu=0.1)
-    port = nb.simulate_single(model, p)
+    port = nb.simulate_single(CFG, model, p)
     traj = simulate(CFG, p)
     assert float(np.asarray(traj.metrics.ise[1])) > 0
     assert np.max(np.abs(port["W"])) > 0  # the law adapted: the comparison is not trivial
@@ -69,7 +66,7 @@ def test_vectorised_equals_simulate_batch(model):
         default_params(CFG, gamma=1e8),  # diverges: status and freeze must agree too
     ]
     pb = stack_params(sets)
-    port = nb.simulate_vectorised(model, pb)
+    port = nb.simulate_vectorised(CFG, model, pb)
     traj = simulate_batch(CFG, pb)
     np.testing.assert_array_equal(port["status"], [0, 0, 1])
     for i in range(len(sets)):
@@ -80,4 +77,12 @@ def test_port_refuses_what_it_does_not_implement():
     with pytest.raises(nb.UnsupportedConfig):
         nb.port_model(CFG.model_copy(update={"indirect": "rls"}))
     with pytest.raises(nb.UnsupportedConfig):
-        nb._as_batch(default_params(CFG, delay_s=0.01), ())
+        nb_linear._as_batch(default_params(CFG, delay_s=0.01), ())
+
+
+def test_the_port_switches_on_the_configs_plant():
+    gtm = load_config(ROOT / "configs" / "gtm_damaged_wing.toml")
+    assert nb.plant_of(CFG) is nb_linear and nb.plant_of(gtm) is nb.PLANTS["gtm"]
+    eff = CFG.model_copy(update={"plant": "effectiveness"})
+    with pytest.raises(nb.UnsupportedConfig, match="no plant 'effectiveness'"):
+        nb.port_model(eff)

@@ -1,4 +1,5 @@
-"""The NumPy port of the GTM closed loop (benchmarks/numpy_gtm.py) computes what the engine
+"""The NumPy port of the GTM closed loop (tests/reference/numpy_port/gtm.py) computes what the
+engine
 computes: its metrics and final weights (W, Phi) equal hafc_jax.closed_loop.simulate /
 simulate_batch to 1e-9 relative on a short horizon of the hybrid RLS law on the damaged GTM, so
 benchmarks/gtm_throughput.py's speed ratios compare like with like.
@@ -13,7 +14,6 @@ The port's aero build-up is also checked against the independent scipy reference
 tests/test_aircraft_aero.py (RegularGridInterpolator straight from the vendored tables).
 """
 
-import importlib.util
 import sys
 from pathlib import Path
 
@@ -24,10 +24,9 @@ import pytest
 from hafc_jax.closed_loop import default_params, load_config, simulate_batch, stack_params
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("numpy_gtm", ROOT / "benchmarks" / "numpy_gtm.py")
-ng = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault("numpy_gtm", ng)  # dataclasses look their module up
-_spec.loader.exec_module(ng)
+sys.path.insert(0, str(ROOT / "tests" / "reference"))
+import numpy_port as ng  # noqa: E402  (one port, its plant switched by the config)
+from numpy_port import gtm as ng_gtm  # noqa: E402
 
 CFG = load_config(
     ROOT / "configs" / "gtm_damaged_wing.toml",
@@ -112,11 +111,11 @@ def test_aero_build_up_equals_the_scipy_reference(model):
     import test_aircraft_aero as ta
 
     alpha, beta, hats, surfaces = ta._points(31)
-    got = ng.aero_coefficients(model, alpha, beta, hats, surfaces, 1.0)
+    got = ng_gtm.aero_coefficients(model, alpha, beta, hats, surfaces, 1.0)
     ref = ta.reference(alpha, beta, hats, surfaces, CFG.damage_case)
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
     # and one combination at a time (the per-combination flavour's shapes)
-    one = ng.aero_coefficients(model, alpha[5], beta[5], hats[5], surfaces[5], 1.0)
+    one = ng_gtm.aero_coefficients(model, alpha[5], beta[5], hats[5], surfaces[5], 1.0)
     np.testing.assert_allclose(one, ref[5], rtol=1e-12, atol=1e-12)
 
 

@@ -1,4 +1,5 @@
-"""An independent NumPy port of the closed loop on the linear rate plant (the speed baseline).
+"""The NumPy port's linear rate plant and its loop (the linear speed baseline; the port's switch,
+``numpy_port``, picks it for ``plant = "linear"``).
 
 Same scheme as ``hafc_jax/closed_loop/_dynamics.py`` and ``_simulate.py``: the whole loop state
 (plant, actuators, reference model, PI integral, direct weights, high-pass filters, metric
@@ -36,7 +37,20 @@ from typing import Any
 
 import numpy as np
 
-N_BASIS = 46
+from ._common import (
+    N_BASIS,
+    RK4_C,
+    RK4_W,
+    STATUS_DIVERGED,
+    STATUS_NONFINITE,
+    RunNumbers,
+    UnsupportedConfig,
+    loop_metrics,
+    refusals,
+    run_numbers,
+    where_rows,
+)
+
 # flat state layout: [plant 8 | surfaces 3 | omega_m 3 | integral 3 | W 46*3 | hp 2 | quad 8]
 # quad = [ise p, ise q, ise r, hf_q, energy_e, hf_e, pe_beta, pe_theta]
 _SL = {}
@@ -54,19 +68,9 @@ for _name, _n in (
     _o += _n
 N_STATE = _o
 
-STATUS_DIVERGED = 1
-STATUS_NONFINITE = 2
-
-_RK4_C = (0.0, 0.5, 0.5, 1.0)
-_RK4_W = tuple(np.array([1.0, 2.0, 2.0, 1.0]) / 6.0)
-
-
-class UnsupportedConfig(ValueError):
-    """The config uses something the NumPy port does not implement."""
-
 
 @dataclass(frozen=True)
-class PortModel:
+class PortModel(RunNumbers):
     """Every number of the closed loop, host-side (NumPy float64)."""
 
     A_nominal: np.ndarray  # (8, 8)
@@ -85,38 +89,7 @@ class PortModel:
     rho: float
     throttle: float
     rho_v2_trim: float
-    kp: np.ndarray
-    ki: np.ndarray
-    a: np.ndarray
-    Pb: np.ndarray  # (6, 3)
-    position_limit: np.ndarray
-    rate_limit: np.ndarray
-    tau: float
     first_order: bool
-    direct: bool
-    basis_gain: float
-    hf_cutoff: float
-    dt: float
-    n_steps: int
-    doublet_start: float
-    doublet_half: float
-    damage_onset: float
-    pe_window: tuple[float, float]
-    bound_rate: float
-    bound_angle: float
-    bound_speed_fraction: float
-    bound_weight: float
-
-
-def lyapunov_p(kp: np.ndarray, ki: np.ndarray) -> np.ndarray:
-    """P of K^T P + P K = I, K = [[0, -I], [Ki, Kp]] (Eq. (16)), by the Kronecker form."""
-    n = len(kp)
-    eye, zero = np.eye(n), np.zeros((n, n))
-    K = np.block([[zero, -eye], [np.diag(ki), np.diag(kp)]])
-    m = 2 * n
-    M = np.kron(np.eye(m), K.T) + np.kron(K.T, np.eye(m))
-    P = np.linalg.solve(M, np.eye(m).reshape(-1, order="F")).reshape(m, m, order="F")
-    return 0.5 * (P + P.T)
 
 
 def check_supported(config) -> None:
@@ -128,9 +101,7 @@ def check_supported(config) -> None:
         command="doublet",
         indirect="none",
     )
-    for key, val in want.items():
-        if getattr(config, key) != val:
-            bad.append(f"{key} = {getattr(config, key)!r} (port: {val!r})")
+    bad += refusals(config, want)
     if config.delay_s != 0.0 or config.gyro_noise_std != 0.0:
         bad.append("delay_s / gyro_noise_std must be 0")
     if bad:
@@ -149,8 +120,6 @@ def port_model(config) -> PortModel:
     A1s, A2s, Bs = An[3:6, 3:6], An[3:6, 0:3], Bn[3:6]
     floor = config.inversion_floor * np.linalg.norm(Bs)
     inv_gain = np.linalg.solve(Bs.T @ Bs + floor**2 * np.eye(3), Bs.T)
-    kp, ki = f(config.kp), f(config.ki)
-    b = np.concatenate([np.zeros((3, 3)), np.eye(3)])
     V0, rho = float(f(pp.speed_trim)), float(f(pp.rho))
     if not np.allclose(f(model.surfaces_trim), f(pp.surfaces_trim)):
         raise UnsupportedConfig("model and plant trims differ")
@@ -171,27 +140,8 @@ def port_model(config) -> PortModel:
         rho=rho,
         throttle=float(f(pp.throttle)),
         rho_v2_trim=float(f(model.scales.rho_v2_trim)),
-        kp=kp,
-        ki=ki,
-        a=f(config.ref_a),
-        Pb=lyapunov_p(kp, ki) @ b,
-        position_limit=f(config.position_limit),
-        rate_limit=f(config.rate_limit),
-        tau=float(config.actuator_tau_s),
         first_order=config.actuator == "first_order",
-        direct=bool(config.direct),
-        basis_gain=float(config.direct_basis_gain),
-        hf_cutoff=float(config.hf_cutoff_factor * config.ref_a[1]),
-        dt=float(config.dt),
-        n_steps=int(config.n_steps),
-        doublet_start=float(config.doublet_start_s),
-        doublet_half=float(config.doublet_half_period_s),
-        damage_onset=float(config.damage_onset_s),
-        pe_window=tuple(float(v) for v in config.pe_window_s),
-        bound_rate=float(config.bound_rate),
-        bound_angle=float(config.bound_angle),
-        bound_speed_fraction=float(config.bound_speed_fraction),
-        bound_weight=float(config.bound_weight),
+        **run_numbers(config),
     )
 
 
@@ -310,10 +260,6 @@ def _as_batch(params: Any, batch_shape: tuple[int, ...]) -> dict[str, np.ndarray
     return out
 
 
-def _where(mask: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.where(mask.reshape(mask.shape + (1,) * (a.ndim - mask.ndim)), a, b)
-
-
 def _run(m: PortModel, p: dict[str, np.ndarray], batch: tuple[int, ...]) -> dict[str, np.ndarray]:
     dt = m.dt
     z = np.zeros(batch + (N_STATE,))
@@ -344,7 +290,7 @@ def _run(m: PortModel, p: dict[str, np.ndarray], batch: tuple[int, ...]) -> dict
         k = np.zeros_like(z)
         incr = np.zeros_like(z)
         s1 = None
-        for c, w in zip(_RK4_C, _RK4_W, strict=True):
+        for c, w in zip(RK4_C, RK4_W, strict=True):
             k, sig = vector_field(
                 m, z + (c * dt) * k, command, A, B, p["gamma"], p["mu"], in_window
             )
@@ -368,53 +314,40 @@ def _run(m: PortModel, p: dict[str, np.ndarray], batch: tuple[int, ...]) -> dict
 
         # accumulators from the state at t_k
         wd = np.sqrt(np.sum(z[..., Wsl] ** 2, -1))
-        max_err = _where(was_ok, np.maximum(max_err, np.abs(omega_e)), max_err)
+        max_err = where_rows(was_ok, np.maximum(max_err, np.abs(omega_e)), max_err)
         sat_steps = sat_steps + np.where(was_ok & np.any(sat, -1), 1.0, 0.0)
         wd_peak = np.where(was_ok, np.maximum(wd_peak, wd), wd_peak)
         win = was_ok & (in_window > 0)
-        gamma_sup = _where(win, np.maximum(gamma_sup, np.abs(ePb)), gamma_sup)
+        gamma_sup = where_rows(win, np.maximum(gamma_sup, np.abs(ePb)), gamma_sup)
         gn = np.sqrt(np.sum(ePb**2, -1))
         gamma_norm_sup = np.where(win, np.maximum(gamma_norm_sup, gn), gamma_norm_sup)
         window_steps = window_steps + np.where(was_ok, in_window, 0.0)
         failure_time = np.where(was_ok & ~now_ok, t + dt, failure_time)
 
-        z = _where(now_ok, z_new, z)
+        z = where_rows(now_ok, z_new, z)
         status = np.where(was_ok, code, status).astype(np.int32)
 
     quad = z[..., _SL["quad"]]
-    ise = quad[..., 0:3]
-    hf_q, energy_e, hf_e, pe_beta, pe_theta = (quad[..., j] for j in range(3, 8))
+    run = dict(max_err=max_err, sat_steps=sat_steps, status=status, failure_time=failure_time,
+               window_steps=window_steps, gamma_sup=gamma_sup, gamma_norm_sup=gamma_norm_sup,
+               dt=dt)  # fmt: skip
     W = z[..., Wsl].reshape(batch + (N_BASIS, 3))
     wn = np.sqrt(np.sum(z[..., Wsl] ** 2, -1))
-    window = np.maximum(window_steps * dt, dt)
-
-    def ratio(num, den):
-        return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
-
     return dict(
-        ise=ise,
-        max_abs_error=max_err,
-        hf_fraction=ratio(hf_q, ise[..., 1]),
-        hf_fraction_elevator=ratio(hf_e, energy_e),
-        saturated_time_s=sat_steps * dt,
+        **loop_metrics(quad, run),
         weight_norm_peak=np.maximum(wd_peak, wn),
         weight_norm_final=wn,
-        status=status,
-        failure_time_s=failure_time,
-        pe_alpha0=np.repeat((pe_beta / window)[..., None], 3, -1),
-        pe_alpha1=np.repeat((pe_theta / window)[..., None], 3, -1),
-        pe_gamma=gamma_sup,
-        pe_gamma_norm=gamma_norm_sup,
         W=W,
     )
 
 
-def simulate_single(model: PortModel, params: Any) -> dict[str, np.ndarray]:
-    """One run (scalar params): a Python loop over steps on small NumPy arrays."""
+def simulate_single(config, model: PortModel, params: Any) -> dict[str, np.ndarray]:
+    """One run (scalar params): a Python loop over steps on small NumPy arrays (``config``:
+    the plant switch's common signature; the model holds its numbers)."""
     return _run(model, _as_batch(params, ()), ())
 
 
-def simulate_vectorised(model: PortModel, params: Any) -> dict[str, np.ndarray]:
+def simulate_vectorised(config, model: PortModel, params: Any) -> dict[str, np.ndarray]:
     """A batch (every param leaf of shape (B,)): the same step on a leading batch axis."""
     get = params._asdict() if hasattr(params, "_asdict") else dict(params)
     n = np.shape(np.asarray(get["gamma_q"]))

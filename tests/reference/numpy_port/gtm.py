@@ -1,4 +1,5 @@
-"""An independent NumPy port of the closed loop on the nonlinear GTM T2 (the GTM speed baseline).
+"""The NumPy port's nonlinear GTM T2 plant and its loop (the GTM speed baseline; the port's switch,
+``numpy_port``, picks it for ``plant = "gtm"``).
 
 Same scheme as the engine (``hafc_jax/closed_loop``: ``_loop.vector_field``, ``_rk4``,
 ``_simulate.run``, ``_metrics``): the whole loop state (the 12-state rigid body, actuators,
@@ -56,16 +57,25 @@ from typing import Any
 
 import numpy as np
 
-N_BASIS = 46  # sigma-pi basis beta_d
+from ._common import (
+    N_BASIS,
+    RK4_C,
+    RK4_W,
+    STATUS_DIVERGED,
+    STATUS_NONFINITE,
+    RunNumbers,
+    UnsupportedConfig,
+    loop_metrics,
+    refusals,
+    run_numbers,
+    where_rows,
+)
+
 K_BASIS = 3  # the paper's GTM indirect basis: beta_omega = beta_delta = qn [1 a b], beta_x = qn
 N_THETA = 3 * K_BASIS + 3 + 3 * K_BASIS  # 21
 
-STATUS_DIVERGED = 1
-STATUS_NONFINITE = 2
 BARRIER_START = 0.5  # fraction of a divergence bound where the smooth barrier starts
 
-_RK4_C = (0.0, 0.5, 0.5, 1.0)
-_RK4_W = tuple(np.array([1.0, 2.0, 2.0, 1.0]) / 6.0)
 
 # physics constants (hafc_jax/data/gtm_t2/README.md)
 G = 32.17405  # ft/s^2, also lbf -> slug
@@ -105,10 +115,6 @@ N_STATE = _o
 # run parameters that may vary over a batch (the rest must be the config's own)
 PER_AXIS = ("gamma", "mu", "lam", "eta")  # (..., 3): one per axis (p, q, r)
 BATCHED = (*(f"{k}_{a}" for k in PER_AXIS for a in "pqr"), "r", "doublet_amplitude")
-
-
-class UnsupportedConfig(ValueError):
-    """The config (or a run parameter) uses something the NumPy GTM port does not implement."""
 
 
 # --- multilinear lookup ------------------------------------------------------------------
@@ -157,7 +163,7 @@ class Lookup:
 
 
 @dataclass(frozen=True)
-class GTMPortModel:
+class GTMPortModel(RunNumbers):
     """Every number of the closed loop on the GTM, host-side (NumPy float64)."""
 
     # aero tables (the damage tables already at the config's case)
@@ -196,40 +202,9 @@ class GTMPortModel:
     rho_v2_trim: float
     V0: float  # the basis' speed scale (= the start trim's TAS)
     # controller
-    kp: np.ndarray
-    ki: np.ndarray
-    a: np.ndarray
-    Pb: np.ndarray  # (6, 3)
     floor: float
-    basis_gain: float
-    position_limit: np.ndarray
-    rate_limit: np.ndarray
-    tau: float
     accel_filter: bool
     accel_tau: float
-    direct: bool
-    hf_cutoff: float
-    dt: float
-    n_steps: int
-    doublet_start: float
-    doublet_half: float
-    damage_onset: float
-    pe_window: tuple[float, float]
-    bound_rate: float
-    bound_angle: float
-    bound_speed_fraction: float
-    bound_weight: float
-
-
-def lyapunov_p(kp: np.ndarray, ki: np.ndarray) -> np.ndarray:
-    """P of K^T P + P K = I, K = [[0, -I], [Ki, Kp]] (Eq. (16)), by the Kronecker form."""
-    n = len(kp)
-    eye, zero = np.eye(n), np.zeros((n, n))
-    K = np.block([[zero, -eye], [np.diag(ki), np.diag(kp)]])
-    m = 2 * n
-    M = np.kron(np.eye(m), K.T) + np.kron(K.T, np.eye(m))
-    P = np.linalg.solve(M, np.eye(m).reshape(-1, order="F")).reshape(m, m, order="F")
-    return 0.5 * (P + P.T)
 
 
 def check_supported(config) -> None:
@@ -242,9 +217,7 @@ def check_supported(config) -> None:
         indirect="rls",
         actuator="first_order",
     )
-    for key, val in want.items():
-        if getattr(config, key) != val:
-            bad.append(f"{key} = {getattr(config, key)!r} (port: {val!r})")
+    bad += refusals(config, want)
     if config.basis != "gtm":
         bad.append(f"indirect_basis = {config.indirect_basis!r} (port: the GTM basis)")
     if config.accel_estimate not in ("ideal", "filter"):
@@ -275,8 +248,6 @@ def port_model(config) -> GTMPortModel:
     t, s = angles[:, 1], angles[:, 2]
     lines = np.stack([np.cos(t) * np.cos(s), np.sin(s), -np.sin(t) * np.cos(s)], -1)
     st = pp.initial_state
-    kp, ki = f(config.kp), f(config.ki)
-    b = np.concatenate([np.zeros((3, 3)), np.eye(3)])
     Bs = f(model.Bs)
     return GTMPortModel(
         basic=lookup(aero.basic),
@@ -310,29 +281,10 @@ def port_model(config) -> GTMPortModel:
         Bs=Bs,
         rho_v2_trim=float(f(model.scales.rho_v2_trim)),
         V0=float(f(model.scales.speed_trim)),
-        kp=kp,
-        ki=ki,
-        a=f(config.ref_a),
-        Pb=lyapunov_p(kp, ki) @ b,
         floor=float(config.inversion_floor * np.sqrt(np.sum(Bs**2))),
-        basis_gain=float(config.direct_basis_gain),
-        position_limit=f(config.position_limit),
-        rate_limit=f(config.rate_limit),
-        tau=float(config.actuator_tau_s),
         accel_filter=config.accel_estimate == "filter",
         accel_tau=float(config.accel_filter_tau_s),
-        direct=bool(config.direct),
-        hf_cutoff=float(config.hf_cutoff_factor * config.ref_a[1]),
-        dt=float(config.dt),
-        n_steps=int(config.n_steps),
-        doublet_start=float(config.doublet_start_s),
-        doublet_half=float(config.doublet_half_period_s),
-        damage_onset=float(config.damage_onset_s),
-        pe_window=tuple(float(v) for v in config.pe_window_s),
-        bound_rate=float(config.bound_rate),
-        bound_angle=float(config.bound_angle),
-        bound_speed_fraction=float(config.bound_speed_fraction),
-        bound_weight=float(config.bound_weight),
+        **run_numbers(config),
     )
 
 
@@ -638,10 +590,6 @@ def _as_batch(config, params: Any, batch_shape: tuple[int, ...]) -> dict[str, np
     return out
 
 
-def _where(mask, a, b):
-    return np.where(np.reshape(mask, np.shape(mask) + (1,) * (a.ndim - np.ndim(mask))), a, b)
-
-
 def initial_state(m: GTMPortModel, p: dict[str, np.ndarray], batch: tuple[int, ...]):
     """The loop at t = 0: the plant at its trim, every controller state zero, R(0) = r I."""
     z = np.zeros(batch + (N_STATE,))
@@ -686,7 +634,7 @@ def _run(
         k = np.zeros_like(z)
         incr = np.zeros_like(z)
         s1 = None
-        for c, w in zip(_RK4_C, _RK4_W, strict=True):
+        for c, w in zip(RK4_C, RK4_W, strict=True):
             k, sig = vector_field(m, z + (c * dt) * k, command, on, in_window, p)
             if s1 is None:
                 s1 = sig
@@ -726,53 +674,39 @@ def _run(
             ),
             -1,
         )
-        max_err = _where(was_ok, np.maximum(max_err, np.abs(omega_e)), max_err)
+        max_err = where_rows(was_ok, np.maximum(max_err, np.abs(omega_e)), max_err)
         sat_steps = sat_steps + np.where(was_ok & np.any(sat, -1), 1.0, 0.0)
         wd_peak = np.where(was_ok, np.maximum(wd_peak, wd), wd_peak)
         phi_peak = np.where(was_ok, np.maximum(phi_peak, ph), phi_peak)
         win = was_ok & (in_window > 0)
-        gamma_sup = _where(win, np.maximum(gamma_sup, np.abs(ePb)), gamma_sup)
+        gamma_sup = where_rows(win, np.maximum(gamma_sup, np.abs(ePb)), gamma_sup)
         gn = _norm(ePb, -1)
         gamma_norm_sup = np.where(win, np.maximum(gamma_norm_sup, gn), gamma_norm_sup)
         window_steps = window_steps + np.where(was_ok, in_window, 0.0)
         failure_time = np.where(was_ok & ~now_ok, t + dt, failure_time)
         usage_peak = np.where(was_ok, np.maximum(usage_peak, usage), usage_peak)
         barrier = barrier + np.where(was_ok, dt * np.maximum(usage - BARRIER_START, 0.0) ** 2, 0.0)
-        excursion = _where(was_ok, np.maximum(excursion, np.abs(x1[..., 1:])), excursion)
+        excursion = where_rows(was_ok, np.maximum(excursion, np.abs(x1[..., 1:])), excursion)
 
-        z = _where(now_ok, z_new, z)
+        z = where_rows(now_ok, z_new, z)
         status = np.where(was_ok, code, status).astype(np.int32)
 
     quad = z[..., _SL["quad"]]
-    ise = quad[..., 0:3]
-    hf_q, energy_e, hf_e, pe_beta, pe_theta = (quad[..., j] for j in range(3, 8))
+    run = dict(max_err=max_err, sat_steps=sat_steps, status=status, failure_time=failure_time,
+               window_steps=window_steps, gamma_sup=gamma_sup, gamma_norm_sup=gamma_norm_sup,
+               dt=dt)  # fmt: skip
     wn = _norm(z[..., Wsl], -1)
     pn = _norm(z[..., Psl], -1)
-    window = np.maximum(window_steps * dt, dt)
-
-    def ratio(num, den):
-        return np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
-
     return dict(
-        ise=ise,
-        max_abs_error=max_err,
-        hf_fraction=ratio(hf_q, ise[..., 1]),
-        hf_fraction_elevator=ratio(hf_e, energy_e),
-        saturated_time_s=sat_steps * dt,
+        **loop_metrics(quad, run),
         weight_norm_peak=np.maximum(wd_peak, wn),
         weight_norm_final=wn,
         weight_norm_peak_indirect=np.maximum(phi_peak, pn),
         weight_norm_final_indirect=pn,
         indirect_error=np.full(batch, np.nan),  # the GTM basis has no known truth
-        status=status,
-        failure_time_s=failure_time,
-        pe_alpha0=np.repeat((pe_beta / window)[..., None], 3, -1),
-        pe_alpha1=np.repeat((pe_theta / window)[..., None], 3, -1),
-        pe_gamma=gamma_sup,
-        pe_gamma_norm=gamma_norm_sup,
         bound_usage_peak=usage_peak,
         bound_barrier=barrier,
-        elevator_energy=energy_e,
+        elevator_energy=quad[..., 4],  # energy_e
         alpha_excursion_peak=excursion[..., 0],
         beta_excursion_peak=excursion[..., 1],
         W=z[..., Wsl].reshape(batch + (N_BASIS, 3)),
