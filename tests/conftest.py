@@ -14,9 +14,10 @@ assert jax.config.jax_enable_x64
 os.environ.setdefault("HAFC_JAX_CACHE_DIR", tempfile.mkdtemp(prefix="hafc-test-cache-"))
 
 # JAX's persistent compilation cache in that folder, for the test process as for the CLI
-# subprocesses and cluster workers: tests/run gives its three pytest processes one folder, so
-# a program the first compiles the later ones read back (JAX keys an entry by the program, the
-# compile options and the versions: what is read is what a compilation would make). Turned on
+# subprocesses and cluster workers: tests/run gives its pytest processes (and their xdist
+# workers) one folder, so a program the first compiles the later ones read back (JAX keys an
+# entry by the program, the compile options and the versions: what is read is what a
+# compilation would make). Turned on
 # once here; the in-process `hafc` calls leave it as it is (the no-op below), so a test's own
 # HAFC_JAX_CACHE_DIR never moves it mid-session.
 import hafc_jax.cache as _cache  # noqa: E402

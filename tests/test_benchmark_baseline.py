@@ -82,7 +82,9 @@ def test_port_refuses_what_it_does_not_implement():
 
 def test_the_port_switches_on_the_configs_plant():
     gtm = load_config(ROOT / "configs" / "gtm_damaged_wing.toml")
-    assert nb.plant_of(CFG) is nb_linear and nb.plant_of(gtm) is nb.PLANTS["gtm"]
+    from numpy_port import gtm as nb_gtm
+
+    assert nb.plant_of(CFG) is nb_linear and nb.plant_of(gtm) is nb_gtm
     eff = CFG.model_copy(update={"plant": "effectiveness"})
     with pytest.raises(nb.UnsupportedConfig, match="no plant 'effectiveness'"):
         nb.port_model(eff)

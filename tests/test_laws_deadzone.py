@@ -1,7 +1,8 @@
 """The dead-zone modification (hafc_jax/laws/deadzone.py), the law added by docs/design.md's
 recipe in a commit of its own: its derivative against its equation (written here in NumPy),
-delta = 0 against the paper's direct law with mu = 0 (bitwise), a zone wider than the run's
-errors against the loop without an adaptive law (bitwise: the weights never move), its
+delta = 0 against the paper's direct law with mu = 0 (bitwise up to the sign of zeros: the
+direct law adds 0 * ||e'Pb|| W, so a -0 there is +0), a zone wider than the run's errors against
+the loop without an adaptive law (bitwise: the weights never move), its
 analysis against the direct law's at mu = 0 (the incremental law outside the zone), and the
 gradient of the tracking cost with respect to Gamma and delta against central differences."""
 
@@ -84,11 +85,11 @@ def test_the_analysis_is_the_direct_law_at_mu_zero():
     so every analysed number (roots, radii, margins) is the direct law's at mu = 0."""
     kp, ki = np.array([[3.0, 12.0, 5.0]]), np.array([[3.0, 36.0, 2.0]])
     gamma = np.array([[10.0], [300.0], [4e3]])
-    inp = Inputs(kp, ki, gamma, 0.0, 0.0, 0.0, 0.7, 1.0, 0.4)
+    inp = Inputs(kp, ki, gamma, 0.5, 0.0, 0.0, 0.7, 1.0, 0.4)  # mu = 0.5: the law must not read it
     dz = analyze(inp, ("deadzone",), deadzone=0.05)
     dr = analyze(Inputs(kp, ki, gamma, 0.0, 0.0, 0.0, 0.7, 1.0, 0.4), ("direct",))
     # the numbers (the paper's approximations (33)-(35) are the paper case's only)
-    fields = ("inputs", "coupling", "charpoly", "eig", "radius_exact", "margins")
+    fields = ("coupling", "charpoly", "eig", "radius_exact", "margins")  # not the inputs echoed
     leaves = [(x, y) for f in fields for x, y in zip(jax.tree_util.tree_leaves(getattr(dz, f)),
               jax.tree_util.tree_leaves(getattr(dr, f)), strict=True)]  # fmt: skip
     assert len(leaves) > 10

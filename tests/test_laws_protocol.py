@@ -84,9 +84,12 @@ def test_the_analysis_reads_the_laws_of_a_stored_config():
 def test_a_law_beyond_the_paper_is_named_only_in_its_file_and_its_registry_line():
     """What "one file plus one registry line" means, for every law beyond the paper (the paper's
     three also have their math in control/): no module of hafc_jax/ but the law's own file and
-    the registry imports it, names its class or its ``LAW`` or holds its name as a string;
-    studies/ may name it, as a config does (the law comparison says which laws it compares)."""
+    the registry imports it (a statement, or a dotted path in a string: ``lazy(...)``,
+    ``importlib.import_module(...)``), reaches it as an attribute (``laws.ocm``), names its class
+    or holds its name as a string; studies/ may name it, as a config does (the law comparison
+    says which laws it compares)."""
     import ast
+    import importlib
     from pathlib import Path
 
     from hafc_jax.laws import registry
@@ -95,9 +98,9 @@ def test_a_law_beyond_the_paper_is_named_only_in_its_file_and_its_registry_line(
     beyond = [m for m in registry._MODULES if m not in ("direct", "lyapunov", "rls")]
     assert {"sigma", "ocm", "deadzone"} <= set(beyond)
     for m in beyond:
-        law = LAWS[registry.law(m).name]
+        law = importlib.import_module(f"hafc_jax.laws.{m}").LAW
         own = root / "laws" / f"{m}.py"
-        names_ = {law.name, type(law).__name__}  # its config word and its class
+        cls = type(law).__name__
         for path in sorted(root.rglob("*.py")):
             if path in (own, root / "laws" / "registry.py") or "studies" in path.parts:
                 continue
@@ -111,7 +114,14 @@ def test_a_law_beyond_the_paper_is_named_only_in_its_file_and_its_registry_line(
                 elif isinstance(node, ast.Import):
                     named = {a.name for a in node.names if a.name == f"hafc_jax.laws.{m}"}
                 elif isinstance(node, ast.Name):  # its class (a variable may be `sigma`)
-                    named = {type(law).__name__} & {node.id}
+                    named = {cls} & {node.id}
+                elif isinstance(node, ast.Attribute):  # laws.m, x.Class (`sc.sigma` is Dryden's)
+                    base = node.value.attr if isinstance(node.value, ast.Attribute) else getattr(
+                        node.value, "id", "")  # fmt: skip
+                    named = {node.attr} & ({cls} | ({m} if base == "laws" else set()))
                 elif isinstance(node, ast.Constant) and isinstance(node.value, str):
-                    named = names_ & {node.value}  # `sc.sigma` (Dryden's) is an attribute
+                    v = node.value
+                    named = {v} & {law.name, cls}
+                    if v.endswith(f"laws.{m}") or f"laws.{m}." in v:  # a module path in a string
+                        named.add(v)
                 assert not named, (m, path.relative_to(root), node.lineno, named)

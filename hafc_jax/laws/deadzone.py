@@ -1,15 +1,16 @@
-"""The dead-zone modification of the direct law (Peterson & Narendra 1982; the continuous dead
-zone of Slotine & Coetsee 1986, Ioannou & Sun, *Robust Adaptive Control*, 1996, sec. 8.5.4),
-beyond the paper, per axis:
+"""The dead-zone modification of the direct law, beyond the paper: the continuous dead zone
+(Slotine & Coetsee 1986; Ioannou & Sun, *Robust Adaptive Control*, 1996, sec. 8.5.4) of Peterson
+& Narendra's (1982) discontinuous one, per axis:
 
 W_dot_d = -Gamma beta_d (s(e^T P b) * e^T P b);  u_d = W_d^T beta_d (10),
 s(v)_i = max(0, |v_i| - delta) / |v_i|,
 
 so s(v)_i v_i = v_i - delta sign(v_i) outside the zone |v_i| <= delta and 0 inside it: an axis
 stops learning while its own error is within the zone (noise, turbulence and the small residual
-of a good model no longer drive the weights), and learns at the full rate outside it. At
-delta = 0, s = 1 exactly wherever v_i != 0 (and the product is 0 where v_i = 0): the direct law
-(15) without the e-modification, bitwise.
+of a good model no longer drive the weights), and outside it learns from v_i - delta sign(v_i),
+at the full incremental rate (slope 1). At delta = 0, s = 1 exactly wherever v_i != 0 (and the
+product is 0 where v_i = 0): the direct law (15) without the e-modification, bitwise for finite
+values up to the sign of zeros (the direct law adds 0 * ||e^T P b|| W).
 
 Bounded linear analysis, per axis: inside the zone the adaptive loop is open (g = 0, the PI
 loop's margins); outside it the incremental law is d(s(v) v)/dv = 1, the direct law at mu = 0:

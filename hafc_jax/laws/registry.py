@@ -15,7 +15,7 @@ _MODULES = (
     "rls",  # the paper's recursive least squares (22)-(24)
     "sigma",  # the sigma-modification (Ioannou)
     "ocm",  # the optimal control modification (Nguyen)
-    "deadzone",  # the dead-zone modification (Peterson & Narendra)
+    "deadzone",  # the continuous dead zone (Slotine & Coetsee; Ioannou & Sun)
 )
 
 LAWS = {
