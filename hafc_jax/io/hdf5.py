@@ -365,6 +365,7 @@ class SweepWriter:
                 lock.release()
             raise
         self._f = f
+        self._checked_names = None  # the metric names last checked against the file's
         # the dead writer whose file this one took over (its flags cleared), else None
         self.recovered = recovered
 
@@ -491,7 +492,7 @@ class SweepWriter:
 
     def _check_outputs(self, metrics: Mapping[str, np.ndarray]) -> None:
         names = tuple(metrics)
-        if names != getattr(self, "_checked_names", None):  # read the file's names once
+        if names != self._checked_names:  # read the file's names once per writer
             self.check_metric_names(list(names), "nothing of this chunk was written")
             self._checked_names = names
 

@@ -22,13 +22,13 @@ documented equations, not from its code paths; only numbers come from the packag
 from __future__ import annotations
 
 from . import gtm, linear
-from ._common import STATUS_DIVERGED, STATUS_NONFINITE, UnsupportedConfig, lyapunov_p
+from ._common import STATUS_DIVERGED, STATUS_NONFINITE, UnsupportedConfig
 
 PLANTS = {"gtm": gtm, "linear": linear}
 
 __all__ = [
     "PLANTS", "STATUS_DIVERGED", "STATUS_NONFINITE", "UnsupportedConfig", "check_supported",
-    "lyapunov_p", "plant_of", "port_model", "simulate_single", "simulate_vectorised",
+    "plant_of", "port_model", "simulate_single", "simulate_vectorised",
 ]  # fmt: skip
 
 
