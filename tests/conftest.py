@@ -75,3 +75,18 @@ def linear_analysed_sweep(tmp_path_factory):
     assert main(["sweep", str(spec), "-o", str(out), "--no-progress"]) == 0
     assert main(["analyze", str(out)]) == 0
     return out
+
+
+# HAFC_TEST_COMPILE_LOG=DIR: where each test's time goes (tests/_compile_log.py); off by default
+_COMPILE_LOG = __import__("_compile_log").register()
+
+if _COMPILE_LOG is not None:
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(item, nextitem):
+        _COMPILE_LOG.start(item.nodeid)
+        yield
+        _COMPILE_LOG.stop()
+
+    def pytest_sessionfinish(session):
+        _COMPILE_LOG.write(os.environ.get("PYTEST_XDIST_WORKER", "main"))
