@@ -3,6 +3,7 @@
 
 from ._base import Bases as Bases
 from ._base import Coupling as Coupling
+from ._base import DirectWeights as DirectWeights
 from ._base import Law as Law
 from ._base import LawSignals as LawSignals
 from .registry import LAW_FIELDS as LAW_FIELDS

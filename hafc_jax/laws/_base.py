@@ -21,6 +21,10 @@ jit cache key) whose methods are pure functions of explicit arguments:
   brings, ``hafc_jax._fields.Field``), ``reads`` (every run parameter it reads),
   ``learning_rate`` (the one its root locus varies).
 
+The laws that fill the direct slot (the paper's direct law and the modifications of it) derive
+from ``DirectWeights``: sigma-pi weights W_d (n_basis, 3) from zero and u_d = W_d^T beta_d (10),
+so that such a law writes only its ``derivative`` (and ``coupling``).
+
 The loop holds a tuple of laws and their states and asks nothing else (closed_loop/_laws.py).
 """
 
@@ -28,6 +32,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple
+
+from .._lazy import lazy
+
+_direct = lazy("hafc_jax.control._direct")
 
 
 class Bases(NamedTuple):
@@ -88,3 +96,23 @@ class Law:
 
     def coupling(self, p) -> Coupling | None:
         return None
+
+
+@dataclass(frozen=True)
+class DirectWeights(Law):
+    """Base of the direct-slot laws: sigma-pi weights W_d (n_basis, 3), zero at t = 0
+    (``control._direct.DirectState``), their increment u_d = W_d^T beta_d (10), reported and
+    bounded as W; Gamma is the learning rate. A subclass writes ``derivative`` (returning a
+    ``DirectState``) and ``coupling``."""
+
+    learning_rate: ClassVar[str | None] = "gamma"
+    slot: ClassVar[str] = "direct"
+
+    def init(self, learning, n_basis, n_theta):
+        return _direct.init(n_basis)
+
+    def control(self, state, bases):
+        return _direct.output(state, bases.beta_d)
+
+    def weights(self, state):
+        return state.W

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 from .._fields import NONNEGATIVE, Field
 from .._lazy import jnp, lazy
-from ._base import Coupling, Law
+from ._base import Coupling, DirectWeights
 
 _direct = lazy("hafc_jax.control._direct")
 _transition = lazy("hafc_jax.analysis.transition")
@@ -38,26 +38,15 @@ def zone_scale(v, delta):
 
 
 @dataclass(frozen=True)
-class DeadZone(Law):
+class DeadZone(DirectWeights):
     name = "deadzone"
     fields = (Field("deadzone", "learning", NONNEGATIVE, "", "δ₀", "dead-zone width on |e^T P b|"),)
     reads = ("gamma", "deadzone")
-    learning_rate = "gamma"
-    slot = "direct"
-
-    def init(self, learning, n_basis, n_theta):
-        return _direct.init(n_basis)
 
     def derivative(self, params, state, sig):
         lr = params.learning
         v = sig.ePb * zone_scale(sig.ePb, lr.deadzone)
         return _direct.DirectState(W=-lr.gamma * jnp.outer(sig.bases.beta_d, v))
-
-    def control(self, state, bases):
-        return _direct.output(state, bases.beta_d)
-
-    def weights(self, state):
-        return state.W
 
     def coupling(self, p):
         """Outside the zone, the direct law's at mu = 0: g = Gamma alpha0, c = 0."""

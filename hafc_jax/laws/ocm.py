@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 from .._fields import NONNEGATIVE, Field
 from .._lazy import control, jnp, lazy
-from ._base import Coupling, Law
+from ._base import Coupling, DirectWeights
 
 _direct = lazy("hafc_jax.control._direct")
 
@@ -34,15 +34,10 @@ def error_gain(kp, ki):
 
 
 @dataclass(frozen=True)
-class OptimalControlModification(Law):
+class OptimalControlModification(DirectWeights):
     name = "ocm"
     fields = (Field("nu", "learning", NONNEGATIVE, "", "ν", "optimal control modification"),)
     reads = ("gamma", "nu", "kp_p", "kp_q", "kp_r", "ki_p", "ki_q", "ki_r")
-    learning_rate = "gamma"
-    slot = "direct"
-
-    def init(self, learning, n_basis, n_theta):
-        return _direct.init(n_basis)
 
     def derivative(self, params, state, sig):
         lr, g = params.learning, params.gains
@@ -51,12 +46,6 @@ class OptimalControlModification(Law):
         m = error_gain(g.kp, g.ki)
         dW = -lr.gamma * (jnp.outer(beta, sig.ePb) - lr.nu * jnp.outer(beta, u * m))
         return _direct.DirectState(W=dW)
-
-    def control(self, state, bases):
-        return _direct.output(state, bases.beta_d)
-
-    def weights(self, state):
-        return state.W
 
     def coupling(self, p):
         """g = Gamma alpha0, c = Gamma alpha0 nu p12 / k_i."""

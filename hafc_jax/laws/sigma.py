@@ -15,32 +15,21 @@ from dataclasses import dataclass
 
 from .._fields import NONNEGATIVE, Field
 from .._lazy import jnp, lazy
-from ._base import Coupling, Law
+from ._base import Coupling, DirectWeights
 
 _direct = lazy("hafc_jax.control._direct")
 
 
 @dataclass(frozen=True)
-class SigmaModification(Law):
+class SigmaModification(DirectWeights):
     name = "sigma"
     fields = (Field("sigma", "learning", NONNEGATIVE, "", "σ", "sigma-modification"),)
     reads = ("gamma", "sigma")
-    learning_rate = "gamma"
-    slot = "direct"
-
-    def init(self, learning, n_basis, n_theta):
-        return _direct.init(n_basis)
 
     def derivative(self, params, state, sig):
         lr = params.learning
         dW = -lr.gamma * (jnp.outer(sig.bases.beta_d, sig.ePb) + lr.sigma * state.W)
         return _direct.DirectState(W=dW)
-
-    def control(self, state, bases):
-        return _direct.output(state, bases.beta_d)
-
-    def weights(self, state):
-        return state.W
 
     def coupling(self, p):
         """g = Gamma alpha0, c = Gamma sigma."""
