@@ -4,7 +4,8 @@ With ``HAFC_TEST_COMPILE_LOG=DIR`` set, each pytest process (and each xdist work
 ``DIR/<worker>.json``: per test, its wall time (setup + call + teardown) and the seconds JAX's own
 monitoring events report for tracing (``jaxpr_trace_duration``), lowering to MLIR and the backend
 compile (which includes reading JAX's persistent compilation cache), with the counts of
-compilations and of cache hits. Compilations inside CLI subprocesses are not seen. Read it with
+compilations and of cache hits, and the name and seconds of each compile of 1 s or more
+(``big``). Compilations inside CLI subprocesses are not seen. Read it with
 ``python tests/_compile_log.py DIR`` (a table by file). Off by default: nothing is registered.
 """
 
@@ -27,14 +28,17 @@ class CompileLog:
         self.folder = Path(folder)
         self.current = None
         self.rows = defaultdict(lambda: defaultdict(float))
+        self.big = defaultdict(list)
 
-    def duration(self, event, secs, **_):
+    def duration(self, event, secs, fun_name=None, **_):
         key = EVENTS.get(event)
         if key is not None and self.current is not None:
             row = self.rows[self.current]
             row[key] += secs
             if key == "compile_s":
                 row["compiles"] += 1
+                if secs >= 1.0:
+                    self.big[self.current].append([str(fun_name), round(secs, 2)])
 
     def event(self, event, **_):
         if event == "/jax/compilation_cache/cache_hits" and self.current is not None:
@@ -52,7 +56,9 @@ class CompileLog:
     def write(self, worker):
         self.folder.mkdir(parents=True, exist_ok=True)
         (self.folder / f"{worker}-{os.getpid()}.json").write_text(
-            json.dumps({k: dict(v) for k, v in self.rows.items()}, indent=1)
+            json.dumps(
+                {k: {**v, "big": self.big.get(k, [])} for k, v in self.rows.items()}, indent=1
+            )
         )
 
 
@@ -75,7 +81,8 @@ def table(folder):
         for nodeid, row in json.loads(path.read_text()).items():
             f = by_file[nodeid.split("::")[0]]
             for k, v in row.items():
-                f[k] += v
+                if k != "big":
+                    f[k] += v
             f["tests"] += 1
     keys = ["tests", "wall_s", "trace_s", "lower_s", "compile_s", "compiles", "cache_hits"]
     print(f"{'file':44s}" + "".join(f"{k:>11s}" for k in keys))
