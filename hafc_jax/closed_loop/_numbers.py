@@ -19,6 +19,7 @@ structure's plant up in ``hafc_jax.plant.PLANTS`` (a plant is one entry there, d
 
 from __future__ import annotations
 
+import concurrent.futures
 import functools
 from collections import OrderedDict
 from typing import Any
@@ -78,11 +79,22 @@ def condition_numbers(structure: Structure, eas_kt, altitude_ft, damage_case) ->
             _CACHE.move_to_end(key)
             have[key] = _CACHE[key]
     missing = [key for key in unique if key not in have]
-    if missing:  # host side, also when called inside a trace (a learning rate traced):
-        with jax.ensure_compile_time_eval():  # the trims run as top-level programs, not traced
-            have.update(_solve(missing, plant))
+    if missing:  # host side, also when called inside a trace (a learning rate traced)
+        have.update(_solve_top_level(missing, plant))
     rows = [have[key] for key in keys]
     return jax.tree_util.tree_map(lambda *xs: np.stack(xs), *rows)
+
+
+def _solve_top_level(missing: list[tuple], plant) -> dict[tuple, ConditionNumbers]:
+    """``_solve`` in a thread of its own. JAX's trace state and configuration contexts are per
+    thread, so there the trims and linearisations run as top-level programs, traced and compiled
+    as a direct ``trim`` call's, also when this is called inside a trace. (Under
+    ``jax.ensure_compile_time_eval``, as before, every constant-only operation inside the trims'
+    own traces was also folded eagerly: about 170 small XLA programs compiled one at a time, 5.7
+    s of a first ``hafc simulate``, and the trims compiled under another jit key than a direct
+    call's. docs/benchmarks.md, "Start-up".)"""
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+        return pool.submit(_solve, missing, plant).result()
 
 
 def _solve(missing: list[tuple], plant) -> dict[tuple, ConditionNumbers]:
