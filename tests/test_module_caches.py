@@ -44,3 +44,46 @@ def test_the_margins_trace_counter_resets():
     TRACE_COUNTS["fast"] += 5
     reset_trace_counts()
     assert TRACE_COUNTS == {"fast": 0, "eig": 0, "auto": 0}
+
+
+_COUNT_COMPILES = """
+import collections, json, sys
+import hafc_jax; hafc_jax.enable_x64()
+import jax, jax.monitoring
+import numpy as np
+names = collections.Counter()
+def listen(event, secs, fun_name=None, **_):
+    if event == "/jax/core/compile/backend_compile_duration":
+        names[str(fun_name)] += 1
+jax.monitoring.register_event_duration_secs_listener(listen)
+from hafc_jax.closed_loop import condition_numbers, load_config
+from hafc_jax.closed_loop._simulate import structure
+s = structure(load_config(sys.argv[1]))
+condition_numbers(s, np.array([100.0]), np.array([800.0]), np.array([4]))
+print(json.dumps(names))
+"""
+
+
+def test_solving_a_condition_compiles_the_trim_and_the_linearisation_only():
+    """Regression guard (a count, not a reference value): a fresh process that solves one GTM
+    condition (no disk caches) compiles the trim and the linearisation once each, and at most
+    two small host-side operations beside them (4 compilations in all, counted 2026-12-25). Under
+    ``jax.ensure_compile_time_eval`` (before 2026-12-25) every constant-only operation inside
+    the trims' traces was folded eagerly, each a small XLA program of its own: 174 compilations
+    for the same work (docs/benchmarks.md, "Start-up")."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "HAFC_JAX_CACHE": "0", "JAX_PLATFORMS": "cpu"}
+    out = subprocess.run(
+        [sys.executable, "-c", _COUNT_COMPILES, str(root / "configs" / "gtm_damaged_wing.toml")],
+        env=env, capture_output=True, text=True, timeout=600, check=True,
+    )  # fmt: skip
+    names = json.loads(out.stdout.strip().splitlines()[-1])
+    assert names.get("jit(_trim)", 0) == 1 and names.get("jit(_linearize_one)", 0) == 1, names
+    # and at most the two host-side operations of linearize's damage flag (k > 0, as float)
+    assert sum(names.values()) <= 4, names
