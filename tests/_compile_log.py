@@ -27,6 +27,7 @@ class CompileLog:
     def __init__(self, folder):
         self.folder = Path(folder)
         self.current = None
+        self.t0 = 0.0
         self.rows = defaultdict(lambda: defaultdict(float))
         self.big = defaultdict(list)
 

@@ -78,7 +78,9 @@ def linear_analysed_sweep(tmp_path_factory):
 
 
 # HAFC_TEST_COMPILE_LOG=DIR: where each test's time goes (tests/_compile_log.py); off by default
-_COMPILE_LOG = __import__("_compile_log").register()
+from _compile_log import register as _register_compile_log  # noqa: E402
+
+_COMPILE_LOG = _register_compile_log()
 
 if _COMPILE_LOG is not None:
 

@@ -4,6 +4,12 @@ and still gives every row its own condition's numbers; the margins' trace counte
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import jax
 import numpy as np
 from conftest import LINEAR_SWEEP_CONFIG
@@ -56,8 +62,7 @@ def listen(event, secs, fun_name=None, **_):
     if event == "/jax/core/compile/backend_compile_duration":
         names[str(fun_name)] += 1
 jax.monitoring.register_event_duration_secs_listener(listen)
-from hafc_jax.closed_loop import condition_numbers, load_config
-from hafc_jax.closed_loop._simulate import structure
+from hafc_jax.closed_loop import condition_numbers, load_config, structure
 s = structure(load_config(sys.argv[1]))
 condition_numbers(s, np.array([100.0]), np.array([800.0]), np.array([4]))
 print(json.dumps(names))
@@ -71,12 +76,6 @@ def test_solving_a_condition_compiles_the_trim_and_the_linearisation_only():
     ``jax.ensure_compile_time_eval`` (before 2026-12-25) every constant-only operation inside
     the trims' traces was folded eagerly, each a small XLA program of its own: 174 compilations
     for the same work (docs/benchmarks.md, "Start-up")."""
-    import json
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
     root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "HAFC_JAX_CACHE": "0", "JAX_PLATFORMS": "cpu"}
     out = subprocess.run(

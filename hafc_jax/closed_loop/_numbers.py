@@ -90,9 +90,11 @@ def _solve_top_level(missing: list[tuple], plant) -> dict[tuple, ConditionNumber
     thread, so there the trims and linearisations run as top-level programs, traced and compiled
     as a direct ``trim`` call's, also when this is called inside a trace. (Under
     ``jax.ensure_compile_time_eval``, as before, every constant-only operation inside the trims'
-    own traces was also folded eagerly: about 170 small XLA programs compiled one at a time, 5.7
-    s of a first ``hafc simulate``, and the trims compiled under another jit key than a direct
-    call's. docs/benchmarks.md, "Start-up".)"""
+    own traces was also folded eagerly, each a small XLA program compiled on its own: 174
+    compilations for one condition where 4 are needed, tests/test_module_caches.py; a first
+    ``hafc simulate`` 0.88x the time, benchmarks/start_time.py, docs/benchmarks.md "Start-up".
+    Thread-local JAX contexts of the caller, e.g. ``jax.default_device``, do not reach the
+    solve; the trims set their own precision.)"""
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         return pool.submit(_solve, missing, plant).result()
 
