@@ -9,11 +9,11 @@ tan(theta) = cos(phi) tan(alpha).
 Where the damage case removes the rudder (cases 1 and 2) the rudder is held at 0 and the remaining
 lateral angle (beta, or phi if wings-level) is freed in its place.
 
-The solver is a damped Newton iteration with the Jacobian from ``jax.jacfwd`` (backtracking on
-the residual norm), written with ``lax.while_loop`` so that trim jits and vmaps (e.g. over
-``damage_case``), inside ``lax.custom_root``: the trim is differentiable with respect to
-``eas_kt`` and ``altitude_ft`` (forward and reverse mode) by the implicit function theorem at
-the solution, so the flight condition can be a traced run parameter
+The solver is a damped Newton iteration with the Jacobian from forward-mode tangents
+(``jax.jvp``; backtracking on the residual norm), written with ``lax.while_loop`` so that trim
+jits and vmaps (e.g. over ``damage_case``), inside ``lax.custom_root``: the trim is
+differentiable with respect to ``eas_kt`` and ``altitude_ft`` (forward and reverse mode) by the
+implicit function theorem at the solution, so the flight condition can be a traced run parameter
 (``closed_loop._numbers.traced_condition_numbers``). Damage is fully on (``damage_on = 1``)
 for ``damage_case > 0``.
 
@@ -98,25 +98,56 @@ def _size(r):
 
 
 def _newton(f, z0, max_iter: int):
-    """The damped Newton iteration on ``f`` from ``z0`` -> (z, (residual, iterations))."""
+    """The damped Newton iteration on ``f`` from ``z0`` -> (z, (residual, iterations)).
+
+    Each pass of the loop evaluates ``f`` once, as one batch of ``len(_BACKTRACK)`` forward-mode
+    evaluations (``jax.jvp``), alternating two phases: at the iterate (the residual and, from the
+    first six tangents, the Jacobian, whence the Newton step) and along the step (the backtracking
+    candidates, tangents unused). So the program holds one copy of ``f`` and its tangent, not three
+    (the start's ``f``, the Jacobian's, the line search's), and a first ``hafc simulate`` on empty
+    caches is 0.85x as long (docs/benchmarks.md, "Start-up"). The iterates and the stopping rule
+    are those of the plain damped Newton: stop where ``max|f| <= 1e-12``, after ``max_iter``
+    steps, or at a non-finite residual; else take the first step length that reduces ``max|f|``,
+    else the smallest. (The same iterates to rounding: evaluated in other batch shapes, the
+    trims differ from the three-copy program's in the last bits, about 1e-14 relative.)
+    """
+    n = z0.shape[0]
+    m = _BACKTRACK.shape[0]
+    if m < n:  # the Jacobian's n tangents ride in the line search's m lanes
+        raise ValueError(f"{m} backtracking steps cannot carry the {n} columns of the Jacobian")
+    eye = jnp.eye(m, n, dtype=z0.dtype)  # the first n rows: the Jacobian's tangents
+
+    def evaluate(points, tangents):
+        return jax.vmap(lambda z, t: jax.jvp(f, (z,), (t,)))(points, tangents)
 
     def cond(carry):
-        _, r, it = carry
-        return (_size(r) > _STOP_TOLERANCE) & (it < max_iter) & jnp.all(jnp.isfinite(r))
+        return ~carry[-1]
 
     def body(carry):
-        z, r, it = carry
-        dz = jnp.linalg.solve(jax.jacfwd(f)(z), -r)
+        z, r, dz, it, along, _ = carry
         candidates = z[None, :] + _BACKTRACK[:, None] * dz[None, :]
-        residuals = jax.vmap(f)(candidates)
-        sizes = jax.vmap(_size)(residuals)
+        points = jnp.where(along, candidates, jnp.broadcast_to(z, (m, n)))
+        values, slopes = evaluate(points, jnp.where(along, 0.0, eye))
+        # at the iterate: its residual, the Jacobian (column j = slopes[j]) and the Newton step
+        r_here = values[0]
+        stop = (_size(r_here) <= _STOP_TOLERANCE) | (it >= max_iter)
+        stop = stop | ~jnp.all(jnp.isfinite(r_here))
+        dz_here = jnp.linalg.solve(slopes[:n].T, -r_here)
+        # along the step: the first step length that reduces the residual, else the smallest
+        sizes = jax.vmap(_size)(values)
         sizes = jnp.where(jnp.isfinite(sizes), sizes, jnp.inf)
         better = sizes < _size(r)
-        # first step length that reduces the residual, else the smallest one
-        pick = jnp.where(jnp.any(better), jnp.argmax(better), _BACKTRACK.shape[0] - 1)
-        return candidates[pick], residuals[pick], it + 1
+        pick = jnp.where(jnp.any(better), jnp.argmax(better), m - 1)
+        z_next = jnp.where(along, candidates[pick], z)
+        r_next = jnp.where(along, values[pick], r_here)
+        dz_next = jnp.where(along, dz, dz_here)
+        it_next = jnp.where(along, it + 1, it)
+        done = ~along & stop
+        return z_next, r_next, dz_next, it_next, ~along & ~stop, done
 
-    z, r, it = jax.lax.while_loop(cond, body, (z0, f(z0), jnp.asarray(0)))
+    r0 = jnp.zeros(n, dtype=z0.dtype)
+    init = (z0, r0, jnp.zeros_like(z0), jnp.asarray(0), jnp.asarray(False), jnp.asarray(False))
+    z, r, _, it, _, _ = jax.lax.while_loop(cond, body, init)
     return z, (r, it.astype(z.dtype))  # a float: custom_root's aux fails on integers
 
 
