@@ -12,6 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._batching import batched_like
+
 tmap = jax.tree_util.tree_map
 
 # stage nodes c_i, weights w_i and the first-stage flag (the scan's xs)
@@ -41,7 +43,7 @@ def rk4_increment(f, z, t, dt: float, signals0, extra0):
         return (k, axpy(incr, wi, k), k1, s1, extra), None
 
     zero = tmap(jnp.zeros_like, z)
-    (_, incr, k1, s1, _), _ = jax.lax.scan(
-        stage, (zero, zero, zero, signals0, extra0), (_C, _W, _FIRST)
-    )
+    # batched from the start where z is (one batching pass of the stage scan under vmap)
+    init = batched_like((zero, zero, zero, signals0, extra0), z)
+    (_, incr, k1, s1, _), _ = jax.lax.scan(stage, init, (_C, _W, _FIRST))
     return incr, k1, s1

@@ -23,6 +23,7 @@ from ..control import fixed_order_sum, safe_norm
 from ..metrics import Sample, Step
 from . import _controller as controller
 from . import _laws as laws
+from ._batching import batched_like
 from ._config import ConfigError, SimConfig
 from ._delay import push
 from ._devices import batch_devices, run_chunked
@@ -220,6 +221,7 @@ def run(s: Structure, plant, params: Params, initial: LoopState | None = None) -
         return carry, tmap(lambda a: a[0], outs)
 
     carry = (z0, buf0, jnp.asarray(0, jnp.int32), init_accumulators())
+    carry = batched_like(carry, params)  # one batching pass of the scans under vmap
     carry, history = jax.lax.scan(block, carry, jnp.arange(n_blocks))
     if n_rest:
         carry, rest = jax.lax.scan(step, carry, n_blocks * s.save_every + jnp.arange(n_rest))
