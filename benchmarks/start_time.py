@@ -15,7 +15,9 @@ script (``entry``: the command a user types):
   (issue 21: <= 3 s).
 
 ``python benchmarks/start_time.py [--baseline REV] [--baseline-path DIR] [--repeats 5]
-[--out FILE.json]``; ``--quick``: one warm run of the simulation, no tune (CI's smoke run).
+[--cold-repeats 1] [--out FILE.json]`` (``--cold-repeats N``: N first runs a side, each on empty
+caches of its own, interleaved, the side that starts alternating; their median is reported);
+``--quick``: one warm run of the simulation, no tune (CI's smoke run).
 """
 
 from __future__ import annotations
@@ -83,7 +85,9 @@ def _package(env: dict) -> str:
     return p.stdout.strip()
 
 
-def run(repeats: int, quick: bool, baseline: str | None, extra: list[str], work: Path) -> dict:
+def run(
+    repeats: int, quick: bool, baseline: str | None, extra: list[str], work: Path, cold: int = 1
+) -> dict:
     sides = {"this": _side("this", work, [])}
     if baseline:
         tree = work / "baseline"
@@ -97,10 +101,16 @@ def run(repeats: int, quick: bool, baseline: str | None, extra: list[str], work:
     try:
         for k, env in sides.items():
             out[k]["simulate_first_s"], _ = _run(SIMULATE, env)
+            out[k]["simulate_cold_s"] = [out[k]["simulate_first_s"]]
             if not quick:
                 t = time.perf_counter()
                 _tune(env, work / f"t_{k}.h5")
                 out[k]["tune_first_s"] = time.perf_counter() - t
+        for i in range(1, cold):  # more first runs, each on empty caches of its own, interleaved
+            order = list(sides.items())  # the side that starts alternates (this, then baseline)
+            for k, env in order[::-1] if i % 2 else order:
+                fresh = {**env, "HAFC_JAX_CACHE_DIR": str(work / f"cache_{k}_cold{i}")}
+                out[k]["simulate_cold_s"].append(_run(SIMULATE, fresh)[0])
         for _ in range(1 if quick else repeats):  # interleaved
             for k, env in sides.items():
                 wall, outputs[k] = _run(SIMULATE, env)
@@ -114,6 +124,7 @@ def run(repeats: int, quick: bool, baseline: str | None, extra: list[str], work:
     for k in sides:
         s = out[k]
         s["simulate_warm_median_s"] = float(np.median(s["simulate_warm_s"]))
+        s["simulate_cold_median_s"] = float(np.median(s["simulate_cold_s"]))
         if s["tune_warm"]:
             s["tune_fixed_cost_median_s"] = float(np.median([r["fixed_s"] for r in s["tune_warm"]]))
             ends = [r["first_call_ends_s"] for r in s["tune_warm"] if r["first_call_ends_s"]]
@@ -123,6 +134,7 @@ def run(repeats: int, quick: bool, baseline: str | None, extra: list[str], work:
         res["simulate_metrics_identical"] = outputs["this"] == outputs["baseline"]
         b, t = out["baseline"], out["this"]
         res["simulate_warm_ratio"] = t["simulate_warm_median_s"] / b["simulate_warm_median_s"]
+        res["simulate_cold_ratio"] = t["simulate_cold_median_s"] / b["simulate_cold_median_s"]
         if not quick:
             res["tune_fixed_cost_ratio"] = (t["tune_fixed_cost_median_s"]
                                             / b["tune_fixed_cost_median_s"])  # fmt: skip
@@ -135,13 +147,16 @@ def main(argv=None) -> int:
     ap.add_argument("--baseline-path", action="append", default=[], metavar="DIR",
                     help="more in front of the baseline's PYTHONPATH (repeatable)")  # fmt: skip
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--cold-repeats", type=int, default=1, metavar="N",
+                    help="first runs on empty caches per side (each in a cache folder of its "
+                    "own; the median is reported)")  # fmt: skip
     ap.add_argument("--quick", action="store_true", help="smoke run: one warm simulation")
     ap.add_argument("--out", type=Path, default=None, help="the JSON file (default "
                     "benchmarks/results/start_time_vm.json)")  # fmt: skip
     a = ap.parse_args(argv)
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="hafc_start_") as d:
-        res = run(a.repeats, a.quick, a.baseline, a.baseline_path, Path(d))
+        res = run(a.repeats, a.quick, a.baseline, a.baseline_path, Path(d), a.cold_repeats)
     res["load_average_at_start"], res["load_average_at_end"] = load, os.getloadavg()[0]
     res["when_utc"] = time.strftime("%Y-%m-%d %H:%M", time.gmtime())
     text = json.dumps(res, indent=2)
