@@ -214,7 +214,12 @@ def wait_idle(client, timeout=120.0):
     raise AssertionError(f"the cluster is still busy: {busy}")
 
 
-SLOW_START_S = 2.0
+# 4 s, not 2: in the CI run of 0039519 (files a-c just ended) every block of the four workers
+# had ended by the client's second merge (n_done = N), 2 s a round being shorter than the
+# client's stall between its merges on the 2 loaded cores; the same test passed 8 of 8 alone.
+# Under the workers' TTL (tests/conftest.py CLUSTER4_WORKER_TTL_S, 8 s), as the plugin holds
+# the worker's event loop while it sleeps.
+SLOW_START_S = 4.0
 
 
 @contextlib.contextmanager
