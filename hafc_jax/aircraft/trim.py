@@ -104,9 +104,9 @@ def _newton(f, z0, max_iter: int):
     evaluations (``jax.jvp``), alternating two phases: at the iterate (the residual and, from the
     first six tangents, the Jacobian, whence the Newton step) and along the step (the backtracking
     candidates, tangents unused). So the program holds one copy of ``f`` and its tangent, not three
-    (the start's ``f``, the Jacobian's, the line search's), and a first ``hafc simulate`` on empty
-    caches is 0.85x as long (docs/benchmarks.md, "Start-up"). The iterates and the stopping rule
-    are those of the plain damped Newton: stop where ``max|f| <= 1e-12``, after ``max_iter``
+    (the start's ``f``, the Jacobian's, the line search's): one trim's lowering and compilation
+    8.1-9.2 -> 6.2-6.6 s, by hand (docs/benchmarks.md, "Start-up"). The iterates and the stopping
+    rule are those of the plain damped Newton: stop where ``max|f| <= 1e-12``, after ``max_iter``
     steps, or at a non-finite residual; else take the first step length that reduces ``max|f|``,
     else the smallest. (The same iterates to rounding: evaluated in other batch shapes, the
     trims differ from the three-copy program's in the last bits, about 1e-14 relative.)
